@@ -1,8 +1,15 @@
-"""Command line: ``nhpbc run``, ``nhpbc validate``, ``nhpbc plot``.
+"""Command line: ``nhpbc run``, ``nhpbc view``, ``nhpbc validate``, ``nhpbc plot``.
 
 Exit codes: 0 every agent with a goal converged; 1 the run finished but an
 agent stalled, did not finish or diverged; 2 bad input (one message naming
 the field, no traceback); 130 interrupted.
+
+``run`` also writes scene.html (a meshcat recording, :mod:`nhpbc.viz.scene`)
+unless ``--no-scene``. The scene is an extra: if it cannot be built (a mesh
+file that cannot be read, meshcat missing or broken, a geometry it cannot
+draw), ``run`` warns on stderr, leaves scene.html out, and writes every other
+result and keeps its exit code; a failure that looks like a bug also prints
+its traceback.
 """
 
 from __future__ import annotations
@@ -24,6 +31,12 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 _EPILOG_RUN = """example:
   nhpbc run scenarios/paper_single_robot.yaml -o out/paper
   nhpbc run scenarios/full_state.yaml --json --quiet
+  nhpbc run scenarios/ddr_formation.yaml --no-scene
+"""
+
+_EPILOG_VIEW = """example:
+  nhpbc view scenarios/paper_heterogeneous.yaml --port 7000
+  then open http://127.0.0.1:7000/static/ in a browser; Ctrl-C stops the server.
 """
 
 
@@ -47,6 +60,31 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the summary as JSON")
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
     run.add_argument("--format", default="png", choices=("png", "svg", "pdf"), help="figure format")
+    run.add_argument("--no-scene", action="store_true", help="skip scene.html (meshcat recording)")
+    run.add_argument(
+        "--fps", type=float, default=30.0, help="frame rate of scene.html (default 30)"
+    )
+
+    view = commands.add_parser(
+        "view",
+        help="run a scenario and play it in a live meshcat viewer on 127.0.0.1",
+        epilog=_EPILOG_VIEW,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    view.add_argument("scenario", type=Path, help="scenario YAML file")
+    view.add_argument(
+        "--port", type=int, help="web port of the viewer (default: first free from 7000)"
+    )
+    view.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>)")
+    view.add_argument("--quiet", action="store_true", help="no progress bar, no report")
+    view.add_argument("--fps", type=float, default=30.0, help="frame rate of the animation")
+    view.add_argument(
+        "--serve-for",
+        type=float,
+        metavar="SECONDS",
+        help="stop the server after SECONDS (default: at Ctrl-C)",
+    )
+    view.set_defaults(json=False, no_figures=False, format="png", no_scene=False)
 
     validate = commands.add_parser(
         "validate",
@@ -87,6 +125,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _validate(args)
         if args.command == "robots":
             return _robots(args)
+        if args.command == "view":
+            return _view(args)
         return _plot(args)
     except NhpbcError as error:
         print(f"nhpbc: error: {error}", file=sys.stderr)
@@ -111,10 +151,22 @@ def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, 
             "controller": agent.controller.describe(),
             "status": summary["agents"][agent.name]["status"],
         }
+    avoidance = getattr(scenario, "avoidance", None)
+    if avoidance is not None:
+        for i, agent in enumerate(scenario.agents):
+            # Influence circle about the base (wheeled) or None (arms: not a disc).
+            geometry = avoidance.geometries[i]
+            radius = getattr(geometry, "radius", None)
+            meta[agent.name]["influence"] = (
+                None
+                if radius is None
+                else {"body_radius": radius, "distance": avoidance.fields[i].influence_distance}
+            )
     return meta
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
+    """Simulate, summarise and write a run; ``scene_sink`` receives the scene recording."""
     from .io.results import trajectory_arrays, write_run
     from .io.scenario import load_scenario
     from .simulation import simulate
@@ -132,7 +184,11 @@ def _run(args: argparse.Namespace) -> int:
     progress, close = _progress(scenario.options.duration, quiet=args.quiet)
     try:
         result = simulate(
-            scenario.agents, scenario.options, progress=progress, graph=scenario.graph
+            scenario.agents,
+            scenario.options,
+            progress=progress,
+            graph=scenario.graph,
+            avoidance=scenario.avoidance,
         )
     finally:
         close()
@@ -161,7 +217,14 @@ def _run(args: argparse.Namespace) -> int:
     def figures(folder: Path) -> list[Path]:
         return draw_figures(arrays, meta, folder, fmt=args.format)
 
-    write_run(output, result, summary, None if args.no_figures else figures, arrays)
+    files = {}
+    if not args.no_scene:
+        recording = _record_scene(scenario, arrays, meta, args.fps)
+        if recording is not None:
+            files["scene.html"] = recording.static_html(title=f"nhpbc: {scenario.name}")
+            if scene_sink is not None:
+                scene_sink(recording)
+    write_run(output, result, summary, None if args.no_figures else figures, arrays, files=files)
     if args.json:
         from .io.results import json_safe
 
@@ -196,6 +259,23 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
         settled = edge["settling_time"]
         when = f", below 1 cm from {settled:.2f} s" if settled is not None else ", never below 1 cm"
         print(f"  edge {key:<22} final error {edge['final_error']:.3g}{when}")
+    if "avoidance" in summary:
+        entry = summary["avoidance"]
+        closest = entry["min_distance"]
+        mode = "APF on" if entry["reacting"] else "monitoring only"
+        if closest is None:
+            print(f"  avoidance ({mode}): no pair came within influence distance")
+        else:
+            verdict = "safe" if entry["safe"] else "UNSAFE"
+            a, b = closest["pair"]
+            print(
+                f"  avoidance ({mode}): closest approach {closest['distance']:.3g} m "
+                f"({a}--{b} at {closest['time']:.2f} s), safety margin "
+                f"{entry['safety_margin']:g} m: {verdict}"
+            )
+        for collision in entry["collisions"]:
+            a, b = collision["pair"]
+            print(f"  COLLISION {a}--{b}: distance {collision['distance']:.3g} m")
     if "team" in summary:
         team = summary["team"]
         verdict = "consensus" if team["consensus"] else "NO consensus"
@@ -204,7 +284,61 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
             f"{team['lyapunov_final']:.4g}, largest rise {team['lyapunov_max_increase']:.3g}"
         )
     written = "summary.json, trajectory.npz" + (", figures/" if figures else "")
+    written += ", scene.html" if (output / "scene.html").is_file() else ""
     print(f"  results in {output}/ ({written})")
+
+
+def _record_scene(scenario: Any, arrays: dict[str, Any], meta: dict[str, Any], fps: float) -> Any:
+    """The run's meshcat recording, or None after a warning (see the module docstring)."""
+    import traceback
+
+    influence = {}
+    for name, entry in meta.items():
+        circle = entry.get("influence")
+        if circle:  # a disc around the base: body radius + influence distance
+            influence[name] = float(circle["body_radius"]) + float(circle["distance"])
+    try:
+        from .viz.scene import record_scene
+
+        trajectories = {agent.name: arrays[f"{agent.name}/q"] for agent in scenario.agents}
+        recording, _ = record_scene(scenario, arrays["t"], trajectories, influence, fps=fps)
+        return recording
+    except (OSError, ImportError, ValueError, TypeError, NhpbcError) as error:
+        print(f"nhpbc: warning: scene.html not written: {error}", file=sys.stderr)
+    except Exception as error:  # a bug: keep the other results, show the traceback
+        traceback.print_exc()
+        print(f"nhpbc: warning: scene.html not written: {error!r}", file=sys.stderr)
+    return None
+
+
+def _view(args: argparse.Namespace) -> int:
+    """Run the scenario, then serve its scene on 127.0.0.1 until Ctrl-C or --serve-for."""
+    import time
+
+    from .viz.scene import LiveViewer
+
+    if args.port is not None and not 0 < args.port < 65536:
+        from .exceptions import ConfigurationError
+
+        raise ConfigurationError("--port", f"must be in 1..65535, got {args.port}")
+    recordings: list[Any] = []
+    code = _run(args, scene_sink=recordings.append)
+    if not recordings:
+        print("nhpbc: error: the scene could not be built; nothing to show", file=sys.stderr)
+        return EXIT_FAILED
+    viewer = LiveViewer(port=args.port).start()
+    try:
+        recordings[0].replay(viewer.window)
+        print(f"meshcat viewer at {viewer.url} (127.0.0.1 only); Ctrl-C stops it", flush=True)
+        deadline = None if args.serve_for is None else time.monotonic() + args.serve_for
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        print("nhpbc: viewer stopped", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        viewer.close()
+    return code
 
 
 def _validate(args: argparse.Namespace) -> int:

@@ -84,6 +84,20 @@ class Controller(ABC):
         """Integer label of a mode for logs (1 for a smooth law)."""
         return 1
 
+    def attach_repulsion(self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0) -> None:
+        """React to the sensed repulsion U_i (a :class:`~nhpbc.potentials.RepulsionPotential`).
+
+        Laws that cannot take a repulsive potential refuse, so that a scenario
+        with avoidance on never silently ignores it.
+        """
+        from ..exceptions import ConfigurationError
+
+        raise ConfigurationError(
+            "avoidance",
+            f"the controller {self.describe()} cannot react to a repulsive potential",
+            "exclude this agent from avoidance or use an IDA-PBC controller",
+        )
+
     def describe(self) -> str:
         """One-line description for summaries."""
         return type(self).__name__

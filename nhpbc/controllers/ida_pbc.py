@@ -37,7 +37,8 @@ from ..checks import as_matrix, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
 from ..linalg import solve
 from ..models.model import ConstrainedModel, ReducedState
-from ..potentials.potential import Potential
+from ..potentials.potential import Potential, SumPotential
+from ..potentials.repulsive_potential import RepulsionPotential
 from .controller import Array, Controller, DesiredEnergy
 
 InterconnectionFunction = Callable[[ReducedState], npt.NDArray[np.float64]]
@@ -145,6 +146,42 @@ class IdaPbcController(Controller):
         elif interconnection is not None:
             self.J = check_skew(as_matrix(interconnection, r, "J"), "J")
         self._has_J = bool(np.any(self.J))
+        self.repulsion: RepulsionPotential | None = None
+        self._with_repulsion: dict[int, SumPotential] = {}
+
+    # -- avoidance -----------------------------------------------------------
+
+    def attach_repulsion(
+        self, repulsion: RepulsionPotential, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
+        """Add the sensed repulsion U_i to V_d in every mode (docs/theory.md §10).
+
+        The law then applies -∂U_i/∂q shaped by M_d M̃⁻¹ like any other part of
+        ∂V_d/∂q: all of it for a fully actuated agent (Jᵀ at the witness point
+        for an arm), and for an underactuated agent only its matched part, the
+        least-squares projection onto the range of F̃ (the logged matching
+        residual shows what was left out). ``gyroscopic`` is for wheeled
+        agents only (:func:`~nhpbc.controllers.pcd_controller.gyroscopic_interconnection`).
+        """
+        if gyroscopic:
+            raise ConfigurationError(
+                "avoidance.gyroscopic",
+                "the gyroscopic term is for wheeled (PCD) agents only",
+                "set it to 0 for this agent in avoidance.agents",
+            )
+        self.repulsion = repulsion
+        self._with_repulsion = {}
+
+    def _desired_potential(self, mode: Any) -> Potential:
+        """V_d of ``mode``, plus the sensed repulsion when avoidance is on."""
+        V = self.potential_for(mode)
+        if self.repulsion is None:
+            return V
+        total = self._with_repulsion.get(id(V))
+        if total is None or total.terms[0] is not V:
+            total = SumPotential([V, self.repulsion])
+            self._with_repulsion[id(V)] = total
+        return total
 
     # -- pieces that hybrid subclasses vary by mode ------------------------
 
@@ -182,7 +219,7 @@ class IdaPbcController(Controller):
     def compute_input(self, state: ReducedState, mode: Any = None) -> Array:
         """τ of paper eq. feedback_law."""
         M_d, w, kinetic = self.desired_kinetic(state)
-        dHd_dq = self.potential_for(mode).compute_gradient(state.q) + kinetic
+        dHd_dq = self._desired_potential(mode).compute_gradient(state.q) + kinetic
         S_T = state.S.T
         F_t = state.F_t
         force = S_T @ state.dH_dq - self._shaped(state, M_d, S_T @ dHd_dq) - state.Y @ state.nu
@@ -201,7 +238,7 @@ class IdaPbcController(Controller):
     def desired_dynamics(self, state: ReducedState, mode: Any = None) -> tuple[Array, Array]:
         """(q̇, ṗ̃) of the desired closed loop, paper eq. ham_desired_eom."""
         M_d, w, kinetic = self.desired_kinetic(state)
-        dHd_dq = self.potential_for(mode).compute_gradient(state.q) + kinetic
+        dHd_dq = self._desired_potential(mode).compute_gradient(state.q) + kinetic
         qdot = state.S @ solve(state.M_t, M_d @ w)
         p_t_dot = -self._shaped(state, M_d, state.S.T @ dHd_dq)
         p_t_dot = p_t_dot + (self.interconnection_for(state) - self.reduced_damping(state)) @ w
@@ -216,7 +253,7 @@ class IdaPbcController(Controller):
 
     def compute_energy(self, state: ReducedState, mode: Any = None) -> DesiredEnergy:
         """H_d = ½ p̃^T M_d^{-1} p̃ + V_d (paper eq. ham_desired_ham)."""
-        V_d = self.potential_for(mode).compute_value(state.q)
+        V_d = self._desired_potential(mode).compute_value(state.q)
         w = self.desired_kinetic(state).w
         return DesiredEnergy(float(0.5 * state.p_t @ w + V_d), V_d)
 
@@ -240,7 +277,7 @@ class IdaPbcController(Controller):
         kinetic = S_T @ (2.0 * (state.dH_dq - state.dV_dq))
         kinetic = kinetic - self._shaped(state, M_d, S_T @ (2.0 * kinetic_d))
         kinetic = kinetic - 2.0 * state.Y @ state.nu + 2.0 * self.interconnection_for(state) @ w
-        dVd_dq = self.potential_for(mode).compute_gradient(state.q)
+        dVd_dq = self._desired_potential(mode).compute_gradient(state.q)
         potential = S_T @ state.dV_dq - self._shaped(state, M_d, S_T @ dVd_dq)
         return MatchingResiduals(annihilator @ kinetic, annihilator @ potential)
 

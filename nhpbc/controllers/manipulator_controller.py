@@ -121,7 +121,11 @@ class ManipulatorController(IdaPbcController):
         if not self._plant_inertia:
             return super().compute_input(state, mode)
         assert self.K_v is not None
-        return state.dV_dq - self.potential.compute_gradient(state.q) - self.K_v @ state.nu
+        return (
+            state.dV_dq
+            - self._desired_potential(mode).compute_gradient(state.q)
+            - self.K_v @ state.nu
+        )
 
     def compute_task_point(self, q: Array) -> Array | None:
         """World position of the goal frame (the end effector)."""

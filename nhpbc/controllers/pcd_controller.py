@@ -29,6 +29,8 @@ each mode it does not rise.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -150,6 +152,40 @@ def check_block_damping(controller: IdaPbcController, field: str, samples: int =
             )
 
 
+def gyroscopic_interconnection(
+    model: PcdModel, base: Array, repulsion: Potential, gain: float, reference: float
+) -> Callable[[ReducedState], Array]:
+    r"""J(q) = J₀ + γ σ(q) E: a skew coupling of forward speed and turn rate near others.
+
+    Pure APF has equilibria where fields balance — two robots head-on stop
+    facing each other, with g along both headings, so the steering term has
+    nothing to turn them with. A gyroscopic force breaks that without
+    breaking passivity: with w = M_d⁻¹ p̃ = (v, ω) and
+    E = [[0, -1], [1, 0]], the term J w adds γ σ v to the torque and
+    -γ σ ω to the forward force, and wᵀ (γ σ E) w = 0, so dH_d/dt is
+    unchanged. A robot that drives into another's field turns left, as two
+    ships keeping to the right; σ = min(1, U_i / U_ref) switches it on with
+    the sensed repulsion U_i (U_ref: the field's value at half its influence
+    distance). The idea of gyroscopic collision avoidance is Chang, Shadden,
+    Marsden & Olfati-Saber (CDC 2003).
+
+    Only for one free direction and one r (a wheeled base): n - k = 2.
+    """
+    if model.n - model.k != 2 or model.n_r != 1:
+        raise ConfigurationError(
+            "avoidance.gyroscopic",
+            "needs one forward speed and one turn rate (a wheeled base)",
+            "set gyroscopic to 0 for this agent",
+        )
+    E = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+    def interconnection(state: ReducedState) -> Array:
+        sigma = min(1.0, repulsion.compute_value(state.q) / reference)
+        return base + (gain * sigma) * E
+
+    return interconnection
+
+
 class PcdController(IdaPbcController):
     """Proposed IDA-PBC + PCD law with the paper's non-smooth potential."""
 
@@ -240,11 +276,9 @@ class PcdController(IdaPbcController):
             )
         self.field = field
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
-        self.shaping = V_ds
-        potential = SumPotential([V_ds, SteeringPotential(model, V_ds, self.Q_r)])
         super().__init__(
             model,
-            potential,
+            SumPotential([V_ds, SteeringPotential(model, V_ds, self.Q_r)]),
             _block_diagonal(M_ds_m, M_dr_m),
             damping=damping,
             reduced_damping=reduced_damping,
@@ -253,11 +287,40 @@ class PcdController(IdaPbcController):
         check_block_damping(
             self, f"{field}.K_v" if damping is not None else f"{field}.reduced_damping"
         )
+        self.pcd_model: PcdModel = model
+        self._build_branches(V_ds)
+
+    def _build_branches(self, shaping: Potential) -> None:
+        """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold."""
+        model = self.pcd_model
+        self.shaping = shaping
+        self.potential = SumPotential([shaping, SteeringPotential(model, shaping, self.Q_r)])
         self._hold: Potential | None = None
         if self.goal_r is not None and self.Q_r_goal is not None:
-            hold_r = QuadraticPotential(self.Q_r_goal, self.goal_r, range(n_s, model.n), model.n)
-            self._hold = SumPotential([V_ds, hold_r])
-        self.pcd_model: PcdModel = model
+            hold_r = QuadraticPotential(
+                self.Q_r_goal, self.goal_r, range(model.n_s, model.n), model.n
+            )
+            self._hold = SumPotential([shaping, hold_r])
+
+    def attach_repulsion(
+        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
+        """Put the sensed repulsion into V_ds, so that g includes it (THEORY §9).
+
+        The steering term then turns the heading away from the other agent
+        (v_ω = A_sᵀ g) while D_sᵀ g slows the robot along its free direction;
+        the re-aim branch feels it too. With ``gyroscopic`` > 0 a skew
+        interconnection also turns a robot that drives into a field
+        (:func:`gyroscopic_interconnection`).
+        """
+        self.repulsion_term = repulsion
+        V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
+        self._build_branches(SumPotential([V_ds, repulsion]))
+        if gyroscopic:
+            base = self.J.copy()
+            self._J_function = gyroscopic_interconnection(
+                self.pcd_model, base, repulsion, gyroscopic, reference
+            )
 
     # -- hybrid structure ----------------------------------------------------
 
@@ -321,6 +384,8 @@ class PcdController(IdaPbcController):
             aim = QuadraticPotential(
                 self.Q_aim, r_aim, range(self.pcd_model.n_s, self.model.n), self.model.n
             )
+            if getattr(self, "repulsion_term", None) is not None:
+                return PcdMode(REAIM, SumPotential([aim, self.repulsion_term]))
             return PcdMode(REAIM, aim)
         return PcdMode(STEER, self.potential)
 

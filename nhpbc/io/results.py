@@ -1,4 +1,4 @@
-"""Writing a run to disk: summary.json, trajectory.npz, figures.
+"""Writing a run to disk: summary.json, trajectory.npz, figures, scene.html.
 
 Everything is written into a temporary folder beside the destination and
 moved into place at the end, so an error or Ctrl-C never leaves a
@@ -12,7 +12,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,11 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays[f"{name}/matching_residual"] = log.matching_residual
         if log.z is not None:
             arrays[f"{name}/z"] = log.z
+    if result.avoidance is not None:
+        arrays["avoidance/min_distance"] = result.avoidance.min_distance
+        arrays["avoidance/safety_margin"] = np.array(result.avoidance.safety_margin)
+        for key, distances in result.avoidance.pair_distances.items():
+            arrays[f"avoidance/pairs/{key}"] = distances
     if result.team is not None:
         arrays["team/lyapunov"] = result.team.lyapunov
         arrays["team/coupling"] = result.team.coupling
@@ -94,11 +99,14 @@ def write_run(
     summary: dict[str, Any],
     draw_figures: Callable[[Path], list[Path]] | None = None,
     arrays: dict[str, np.ndarray] | None = None,
+    files: Mapping[str, str] | None = None,
 ) -> Path:
     """Write summary.json, trajectory.npz and figures/ into ``destination``.
 
     ``arrays`` replaces the default content of trajectory.npz
-    (:func:`trajectory_arrays`), e.g. to add derived series.
+    (:func:`trajectory_arrays`), e.g. to add derived series. ``files`` are
+    further text files written beside them, by name (e.g. ``scene.html``),
+    staged with the rest.
     """
     if arrays is None:
         arrays = trajectory_arrays(result)
@@ -111,4 +119,6 @@ def write_run(
             figures = staging / "figures"
             figures.mkdir()
             draw_figures(figures)
+        for name, text in (files or {}).items():
+            (staging / name).write_text(text, encoding="utf-8")
     return destination

@@ -43,6 +43,8 @@ from ..models.cart_pendulum import CartPendulumModel, CartPendulumParameters
 from ..models.point_mass import PointMassModel
 from ..models.pvtol import PvtolModel, PvtolParameters
 from ..models.urdf_wheeled_model import UrdfWheeledModel, wheeled_body_inertia
+from ..collision.avoidance import Avoidance
+from .avoidance_builder import build_avoidance
 from ..potentials.potential import ZeroPotential
 from ..robots import load_robot, place_in_world, world_placement
 from ..simulation import Agent, SimulationOptions
@@ -91,6 +93,7 @@ class Scenario:
     tolerances: TolerancesSpec
     source: Path | None = None
     graph: CommunicationGraph | None = None
+    avoidance: Avoidance | None = None
 
     @property
     def name(self) -> str:
@@ -209,8 +212,16 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
                 f"(1/{spec.control_rate} Hz = {period:.4g} s)",
                 f"make duration a multiple of {period:.4g} s or change control_rate",
             )
+    avoidance = None
+    if spec.avoidance is not None:
+        avoidance = build_avoidance(spec.avoidance, agents)
     return Scenario(
-        spec=spec, agents=agents, options=options, tolerances=spec.tolerances, graph=graph
+        spec=spec,
+        agents=agents,
+        options=options,
+        tolerances=spec.tolerances,
+        graph=graph,
+        avoidance=avoidance,
     )
 
 
@@ -417,7 +428,9 @@ def _build_urdf_wheeled(spec: UrdfWheeledSpec, field: str, base_dir: Path) -> Ur
         names = {"s_names": spec.constraints.split.s, "r_name": spec.constraints.split.r[0]}
     try:
         body.parameters()  # the same physical checks as the built-in model
-        return UrdfWheeledModel(body, constraint, spec.actuation, field=field, **names)
+        model = UrdfWheeledModel(body, constraint, spec.actuation, field=field, **names)
+        model.urdf_source = source  # its collision geometry, for avoidance
+        return model
     except ConfigurationError as error:
         raise prefixed(error, field) from None
 

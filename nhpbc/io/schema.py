@@ -446,6 +446,58 @@ class GraphSpec(_Strict):
     )
 
 
+class VelocityDependentSpec(_Strict):
+    """The velocity-dependent APF: the influence grows with the approach speed."""
+
+    max_deceleration: float = Field(
+        gt=0, description="a_max [m/s²]: ρ₀ grows by v²/(2 a_max) at approach speed v"
+    )
+
+
+class AvoidanceAgentSpec(_Strict):
+    """Per-agent overrides of the avoidance section."""
+
+    gain: float | None = Field(None, gt=0, description="η of this agent [J·m²]")
+    influence_distance: float | None = Field(None, gt=0, description="ρ₀ of this agent [m]")
+    velocity_dependent: VelocityDependentSpec | None = None
+    react: bool = Field(
+        True, description="false: the agent is an obstacle for the others but does not react"
+    )
+    gyroscopic: float | None = Field(None, ge=0, description="γ of this agent [N·s/m]")
+
+
+class AvoidanceSpec(_Strict):
+    """Artificial potential fields on the distances between the agents' URDF geometry."""
+
+    enabled: bool = Field(
+        True, description="false: distances are monitored and reported, but nobody reacts"
+    )
+    backend: Literal["coal", "fcl"] = Field(
+        "coal", description="distance library: coal (default, faster) or python-fcl"
+    )
+    gain: float = Field(0.05, gt=0, description="η of Khatib's field [J·m²]")
+    influence_distance: float = Field(0.5, gt=0, description="ρ₀: no force beyond it [m]")
+    safety_margin: float = Field(
+        0.0, ge=0, description="a distance below this fails the run's safety check [m]"
+    )
+    velocity_dependent: VelocityDependentSpec | None = Field(
+        None, description="grow the influence with the approach speed (not strictly passive)"
+    )
+    gyroscopic: float = Field(
+        0.0,
+        ge=0,
+        description="γ [N·s/m] of a skew (power-neutral) coupling of forward speed and turn rate "
+        "in others' fields, wheeled agents only: breaks head-on deadlocks, keeps passivity",
+    )
+    exclude: list[list[str]] = Field(
+        default_factory=list,
+        description="pairs of agent names never sensed (docking partners whose contact is the goal)",
+    )
+    agents: dict[str, AvoidanceAgentSpec] = Field(
+        default_factory=dict, description="per-agent overrides, by agent name"
+    )
+
+
 class ScenarioSpec(_Strict):
     """A scenario file."""
 
@@ -460,6 +512,9 @@ class ScenarioSpec(_Strict):
     tolerances: TolerancesSpec = Field(default_factory=TolerancesSpec)
     agents: list[AgentSpec] = Field(min_length=1)
     graph: GraphSpec | None = Field(None, description="communication graph of a team")
+    avoidance: AvoidanceSpec | None = Field(
+        None, description="inter-agent collision avoidance (APF on FCL distances)"
+    )
 
     @field_validator("name")
     @classmethod

@@ -242,7 +242,7 @@ class ConstrainedModel(ABC):
         return state.F_t.T @ state.nu
 
     def transformation(self, q: Array) -> Array:
-        """T(q) = [S^T; A^T M^{-1}] [n, n] (paper eq. transformation_matrix)."""
+        """T(q) = [S^T; A^T M^{-1}], shape [n, n] (paper eq. transformation_matrix)."""
         M = self.mass_matrix(q)
         A = self.constraint_matrix(q)
         return np.vstack([self.velocity_basis(q).T, np.linalg.solve(M, A).T])

@@ -13,6 +13,14 @@ Status of an agent with a goal:
 - ``unfinished``: not converged and still moving when the horizon ends;
 - ``diverged``: the state blew up or the integrator failed;
 - ``no_goal``: the controller has no goal configuration.
+
+With avoidance (or distance monitoring) two more, which take precedence:
+
+- ``collided``: the distance between this agent's geometry and another's
+  dropped below zero at some true trajectory point (the run fails);
+- ``deadlock``: the agent is at rest short of its goal (or, in a team
+  without consensus, at rest) while another agent's repulsive field holds it:
+  two fields balance. It is reported, never counted as converged.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from .simulator import Agent
 
 Array = npt.NDArray[np.float64]
 
-STATUSES = ("converged", "stalled", "unfinished", "diverged", "no_goal")
+STATUSES = ("converged", "stalled", "unfinished", "diverged", "no_goal", "collided", "deadlock")
 
 
 @dataclass(frozen=True)
@@ -164,9 +172,37 @@ def summarize_agent(
             status = "stalled"
         else:
             status = "unfinished"
+    avoidance = result.avoidance
+    if avoidance is not None:
+        contacts = {
+            (b if a == agent.name else a): value
+            for (a, b), value in avoidance.pair_minimum.items()
+            if agent.name in (a, b)
+        }
+        closest = min(contacts.items(), key=lambda item: item[1][0], default=None)
+        entry["min_distance"] = (
+            None
+            if closest is None
+            else {"distance": closest[1][0], "with": closest[0], "time": closest[1][1]}
+        )
+        sources = avoidance.final_sources.get(agent.name, [])
+        entry["repelled_by_at_end"] = sources
+        collided = sorted(name for name, (d, _) in contacts.items() if d < 0.0)
+        if collided and status != "diverged":
+            status = "collided"
+            entry["collided_with"] = collided
+        elif status == "stalled" and sources:
+            status = "deadlock"
     entry["status"] = status
     if status == "stalled":
         entry["stall"] = _diagnose_stall(agent, final_q)
+    if status == "deadlock":
+        entry["deadlock"] = {
+            "q": final_q.tolist(),
+            "held_by": entry["repelled_by_at_end"],
+            "explanation": "at rest short of the goal where the goal's pull and the repulsive "
+            "field of the agents named balance",
+        }
     return entry
 
 
@@ -207,7 +243,9 @@ def summarize(
         for agent in agents
     }
     statuses = [entry["status"] for entry in entries.values()]
-    failed = [s for s in statuses if s in ("stalled", "unfinished", "diverged")]
+    failed = [
+        s for s in statuses if s in ("stalled", "unfinished", "diverged", "collided", "deadlock")
+    ]
     team_entry, edges = None, None
     if result.team is not None:
         edges = {
@@ -246,6 +284,26 @@ def summarize(
         }
         if not team_entry["consensus"]:
             failed.append("consensus")
+            # Members held at rest by another's field: the team is in deadlock.
+            for name, entry in entries.items():
+                if (
+                    entry["status"] == "no_goal"
+                    and entry["at_rest"]
+                    and entry.get("repelled_by_at_end")
+                ):
+                    entry["status"] = "deadlock"
+                    entry["deadlock"] = {
+                        "q": entry["final_q"],
+                        "held_by": entry["repelled_by_at_end"],
+                        "explanation": "at rest without consensus where the network's pull and "
+                        "the repulsive field of the agents named balance",
+                    }
+                    failed.append("deadlock")
+    avoidance_entry = None
+    if result.avoidance is not None:
+        avoidance_entry = _avoidance_summary(result, entries)
+        if not avoidance_entry["safe"]:
+            failed.append("unsafe")
     simulated = float(result.t[-1]) if result.t.size else 0.0
     return {
         "duration": duration,
@@ -259,4 +317,35 @@ def summarize(
         "exit_code": 0 if not failed else 1,
         "agents": entries,
         **({} if edges is None else {"edges": edges, "team": team_entry}),
+        **({} if avoidance_entry is None else {"avoidance": avoidance_entry}),
+    }
+
+
+def _avoidance_summary(result: SimulationResult, entries: dict[str, Any]) -> dict[str, Any]:
+    """The ``avoidance`` entry: closest approach, safety verdict, collisions, deadlocks."""
+    log = result.avoidance
+    assert log is not None
+    closest = log.closest
+    min_distance = (
+        None
+        if closest is None
+        else {"distance": closest[0], "pair": [closest[1], closest[2]], "time": closest[3]}
+    )
+    collisions = [
+        {"pair": [a, b], "distance": d, "time": t}
+        for (a, b), (d, t) in log.pair_minimum.items()
+        if d < 0.0
+    ]
+    below = closest is not None and closest[0] < log.safety_margin
+    return {
+        "reacting": log.reacting,
+        "safety_margin": log.safety_margin,
+        # No pair ever within influence distance: the closest approach is
+        # larger than every influence distance (not measured further).
+        "min_distance": min_distance,
+        "below_safety_margin": bool(below),
+        "collided": bool(collisions),
+        "collisions": collisions,
+        "deadlocks": sorted(n for n, e in entries.items() if e["status"] == "deadlock"),
+        "safe": not below and not collisions,
     }

@@ -76,6 +76,41 @@ class TeamLog:
 
 
 @dataclass
+class AvoidanceLog:
+    """Distances between agents' collision geometries over a run.
+
+    Attributes:
+        min_distance: smallest sensed distance at each log sample [N] [m];
+            inf where no pair was within influence distance.
+        pair_distances: distance per pair ``a--b`` that came within
+            influence distance [N] (NaN where it was out of range).
+        pair_minimum: per pair (a, b) that came within range, the smallest
+            distance seen at true trajectory points (every accepted
+            integrator step, every control sample, every log sample) and
+            when: (distance [m], t [s]).
+        final_sources: per agent, the agents whose field it felt at the end.
+        safety_margin: the configured margin [m].
+        reacting: agents whose controller reacts to the repulsion (all, with
+            avoidance on; none when it only monitors).
+    """
+
+    min_distance: Array
+    pair_distances: dict[str, Array]
+    pair_minimum: dict[tuple[str, str], tuple[float, float]]
+    final_sources: dict[str, list[str]]
+    safety_margin: float
+    reacting: list[str] = field(default_factory=list)
+
+    @property
+    def closest(self) -> tuple[float, str, str, float] | None:
+        """(distance, a, b, t) of the closest approach of the run, or None."""
+        if not self.pair_minimum:
+            return None
+        (a, b), (distance, t) = min(self.pair_minimum.items(), key=lambda item: item[1][0])
+        return distance, a, b, t
+
+
+@dataclass
 class SimulationResult:
     """What a run produced.
 
@@ -100,3 +135,4 @@ class SimulationResult:
     mode: str = "continuous"
     rhs_evaluations: int = 0
     team: TeamLog | None = None
+    avoidance: AvoidanceLog | None = None

@@ -28,7 +28,7 @@ from ..checks import as_vector, check_positive
 from ..controllers.controller import Controller
 from ..exceptions import ConfigurationError
 from ..models.model import ConstrainedModel
-from .result import AgentLog, SimulationResult, SwitchEvent, TeamLog
+from .result import AgentLog, AvoidanceLog, SimulationResult, SwitchEvent, TeamLog
 
 Array = npt.NDArray[np.float64]
 ProgressCallback = Callable[[float], None]
@@ -114,8 +114,14 @@ class _Diverged(Exception):
 class _Team:
     """Packs the agents' states into one vector and evaluates the closed loop."""
 
-    def __init__(self, agents: Sequence[Agent], options: SimulationOptions) -> None:
+    def __init__(
+        self, agents: Sequence[Agent], options: SimulationOptions, avoidance: Any = None
+    ) -> None:
         self.agents = list(agents)
+        self.avoidance = avoidance
+        # Closest approach per pair seen at true trajectory points: (distance, t).
+        self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
+        self._sensed_key: bytes | None = None
         self.max_position = options.max_position
         self.max_velocity = options.max_velocity
         self.slices: list[tuple[slice, slice]] = []
@@ -164,8 +170,33 @@ class _Team:
         ):
             raise _Diverged(t, f"{self.agents[i].name}: state became non-finite or unbounded")
 
-    def inputs(self, states: list[Any], modes: list[Any] | None = None) -> list[Array]:
-        """τ of every agent. Team agents get their neighbours' z and nothing else."""
+    def sense(self, states: list[Any], t: float | None = None) -> list[Any]:
+        """Distances and repulsion at ``states``; with ``t``, a true trajectory point.
+
+        Returns the contacts (pairs within influence distance).
+        """
+        if self.avoidance is None:
+            return []
+        key = b"".join(state.q.tobytes() + state.qdot.tobytes() for state in states)
+        if key != self._sensed_key:
+            self.avoidance.update([s.q for s in states], [s.qdot for s in states])
+            self._sensed_key = key
+        contacts = self.avoidance.contacts
+        if t is not None:
+            for c in contacts:
+                best = self.pair_minimum.get((c.a, c.b))
+                if best is None or c.distance < best[0]:
+                    self.pair_minimum[(c.a, c.b)] = (c.distance, t)
+        return contacts
+
+    def inputs(
+        self, states: list[Any], modes: list[Any] | None = None, t: float | None = None
+    ) -> list[Array]:
+        """τ of every agent. Team agents get their neighbours' z and nothing else.
+
+        With avoidance, every agent first senses the others' geometry.
+        """
+        self.sense(states, t)
         modes = self.modes if modes is None else modes
         z = {
             self.agents[i].name: self.agents[i].controller.compute_cooperative_variable(  # type: ignore[attr-defined]
@@ -275,6 +306,7 @@ def simulate(
     options: SimulationOptions,
     progress: ProgressCallback | None = None,
     graph: Any = None,
+    avoidance: Any = None,
 ) -> SimulationResult:
     """Simulate the closed loop of every agent.
 
@@ -286,6 +318,10 @@ def simulate(
             coupling potential V_c, the team Lyapunov function Σ H_d,i + V_c
             and the edge errors (the agents' controllers carry their own
             local views of it).
+        avoidance: an :class:`~nhpbc.collision.Avoidance` over the same
+            agents, in the same order: distances are sensed before each
+            evaluation of the laws (the repulsion of agents that react) and
+            logged (``result.avoidance``).
 
     Returns:
         The logs on the grid ``0, 1/log_rate, ..., duration``. A run whose
@@ -295,7 +331,9 @@ def simulate(
     names = [agent.name for agent in agents]
     if len(set(names)) != len(names):
         raise ConfigurationError("agents", "agent names must be unique")
-    team = _Team(agents, options)
+    if avoidance is not None and list(avoidance.names) != names:
+        raise ConfigurationError("avoidance", "the avoidance layer's agents differ from the run's")
+    team = _Team(agents, options, avoidance)
     start = time.perf_counter()
     if options.control_rate is None:
         samples, failure, failed_at, events = _run_continuous(team, options, progress)
@@ -374,6 +412,9 @@ def _run_continuous(
 
     def divergence(tt: float, xx: Array) -> float:
         # Positive once a coordinate or a reduced velocity leaves its bound.
+        # Called after every accepted step: distances are monitored here too.
+        if team.avoidance is not None:
+            team.sense([state_at(i, tt, xx) for i in range(len(team.agents))], tt)
         worst = -1.0
         for i in range(len(team.agents)):
             state = state_at(i, tt, xx)
@@ -495,7 +536,7 @@ def _run_sampled(
             samples.append((t, x.copy(), list(team.modes), list(segments)))
         if step == steps:
             break
-        taus = team.inputs(states)
+        taus = team.inputs(states, t=t)
         for substep in range(options.substeps):
             if substep == 0:
                 team.evaluations += 1
@@ -546,9 +587,16 @@ def _assemble(
     z_logs: dict[str, Array] = {}
     coupling = np.full(rows, np.nan)
     edge_logs: dict[str, Array] = {}
-    for row, (_, x, modes, segs) in enumerate(samples):
+    avoidance = team.avoidance
+    min_distance = np.full(rows, np.inf)
+    pair_logs: dict[tuple[int, int], Array] = {}
+    for row, (t_row, x, modes, segs) in enumerate(samples):
         states = [team.reduce(i, x) for i in range(len(team.agents))]
-        taus = team.inputs(states, modes)
+        taus = team.inputs(states, modes, t=t_row)
+        if avoidance is not None:
+            for c in avoidance.contacts:
+                pair_logs.setdefault((c.a, c.b), np.full(rows, np.nan))[row] = c.distance
+                min_distance[row] = min(min_distance[row], c.distance)
         z_now: dict[str, Array] = {}
         for i, agent in enumerate(team.agents):
             model, controller, log, state, mode = (
@@ -617,4 +665,19 @@ def _assemble(
             segment=team_segment,
             leader_errors=leader_logs,
         )
-    return SimulationResult(t=t, agents=logs, events=events, team=team_log)
+    avoidance_log = None
+    if avoidance is not None:
+        names = [agent.name for agent in team.agents]
+        avoidance_log = AvoidanceLog(
+            min_distance=min_distance,
+            pair_distances={f"{names[a]}--{names[b]}": d for (a, b), d in pair_logs.items()},
+            pair_minimum={
+                (names[a], names[b]): value for (a, b), value in sorted(team.pair_minimum.items())
+            },
+            final_sources={name: avoidance.active_sources(i) for i, name in enumerate(names)},
+            safety_margin=avoidance.safety_margin,
+            reacting=[name for name, r in zip(names, avoidance.repulsions, strict=True) if r],
+        )
+    return SimulationResult(
+        t=t, agents=logs, events=events, team=team_log, avoidance=avoidance_log
+    )

@@ -32,7 +32,13 @@ import numpy.typing as npt
 from ..checks import as_matrix, as_vector, check_positive_definite
 from ..controllers.controller import Controller, DesiredEnergy, GoalError
 from ..controllers.ida_pbc import IdaPbcController
-from ..controllers.pcd_controller import HOLD, STEER, BranchSwitch, check_block_damping
+from ..controllers.pcd_controller import (
+    HOLD,
+    STEER,
+    BranchSwitch,
+    check_block_damping,
+    gyroscopic_interconnection,
+)
 from ..exceptions import ConfigurationError
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
@@ -74,38 +80,49 @@ class _NetworkSteeringPotential(Potential):
         self.u: Array | None = None
         self.stiffness: Array | None = None
         self.hold: tuple[Array, Array] | None = None  # (r*, Q*) in branch 2
+        self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
 
-    def _g(self) -> Array:
+    def _g(self, q: Array) -> Array:
         assert self.u is not None
-        return -self.Psi_s @ self.u
+        g = -self.Psi_s @ self.u
+        if self.repulsion is not None:
+            g = g + self.repulsion.compute_gradient(q)[: self.model.n_s]
+        return g
 
     def compute_value(self, q: Array) -> float:
-        """V_dr only (V_c belongs to the team)."""
+        """V_dr (+ the repulsion U_i); V_c belongs to the team."""
+        extra = 0.0 if self.repulsion is None else self.repulsion.compute_value(q)
         if self.hold is not None:
             e = q[self.model.n_s :] - self.hold[0]
-            return 0.5 * float(e @ self.hold[1] @ e)
-        g = self._g()
+            return 0.5 * float(e @ self.hold[1] @ e) + extra
+        g = self._g(q)
         v = self.model.constraint_matrix_s(q[self.model.n_s :]).T @ g
-        return 0.5 * float(v @ self.weight @ v)
+        return 0.5 * float(v @ self.weight @ v) + extra
 
     def compute_gradient(self, q: Array) -> Array:
-        """∂(V_c + V_dr)/∂q with the neighbours' z fixed."""
+        """∂(V_c + U_i + V_dr)/∂q with the neighbours' z (and the others' geometry) fixed."""
         model, n_s = self.model, self.model.n_s
         assert self.stiffness is not None
-        g = self._g()
+        g = self._g(q)
+        gradient = np.zeros(model.n)
+        if self.repulsion is not None:
+            gradient[n_s:] = self.repulsion.compute_gradient(q)[n_s:]
         if self.hold is not None:
-            gradient = np.zeros(model.n)
             gradient[:n_s] = g
-            gradient[n_s:] = self.hold[1] @ (q[n_s:] - self.hold[0])
+            gradient[n_s:] += self.hold[1] @ (q[n_s:] - self.hold[0])
             return gradient
         A_s = model.constraint_matrix_s(q[n_s:])
         weighted = self.weight @ (A_s.T @ g)
-        gradient = np.zeros(model.n)
-        hessian_s = self.Psi_s @ self.stiffness @ self.Psi_s.T
-        gradient[:n_s] = g + hessian_s @ (A_s @ weighted)
+        # ∂g/∂q: the network's stiffness on s, plus the repulsion's Hessian rows.
+        dg = np.zeros((n_s, model.n))
+        dg[:, :n_s] = self.Psi_s @ self.stiffness @ self.Psi_s.T
+        if self.repulsion is not None:
+            dg += self.repulsion.compute_hessian(q)[:n_s]
+        gradient[:n_s] = g
+        gradient += (A_s @ weighted) @ dg
         dA = model.constraint_matrix_s_jacobian(q[n_s:])
         k, p = dA.shape[1], dA.shape[2]
-        gradient[n_s:] = weighted @ (g @ dA.reshape(n_s, k * p)).reshape(k, p)
+        gradient[n_s:] += weighted @ (g @ dA.reshape(n_s, k * p)).reshape(k, p)
         return gradient
 
 
@@ -191,6 +208,20 @@ class PcdCooperativeController(Controller):
             raise TypeError("a team agent's input needs its neighbours' z")
         self._set(state.q, neighbour_z, mode)
         return self.law.compute_input(state)
+
+    def attach_repulsion(
+        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
+        """Put the sensed repulsion into V_ds: g = -Ψ_s u + ∂U_i/∂s steers the heading away.
+
+        ``gyroscopic`` > 0 adds the skew coupling of
+        :func:`~nhpbc.controllers.pcd_controller.gyroscopic_interconnection`.
+        """
+        self.potential.repulsion = repulsion
+        if gyroscopic:
+            self.law._J_function = gyroscopic_interconnection(
+                self.model, self.law.J.copy(), repulsion, gyroscopic, reference
+            )
 
     def _set(self, q: Array, neighbour_z: Mapping[str, Array], mode: Any = STEER) -> None:
         z, _ = self.variable.compute(q)

@@ -79,6 +79,8 @@ def draw_figures(
         written.append(_energy(arrays, meta, names, directory / f"energy.{fmt}"))
         if len(names) >= 2:
             written.append(_comparison(arrays, meta, names[:4], directory / f"comparison.{fmt}"))
+        if "avoidance/min_distance" in arrays:
+            written.append(_distances(arrays, directory / f"distances.{fmt}"))
         if "team/lyapunov" in arrays:
             written.append(_consensus(arrays, names, directory / f"consensus.{fmt}"))
             written.append(
@@ -106,6 +108,33 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
     ax.set_zlabel("z [m]")
     ax.legend(loc="best", fontsize=7)
     ax.set_title("Team paths (o start, * end)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _distances(arrays, path: Path, closest: int = 8) -> Path:
+    """Distance over time of the closest pairs, with the safety margin and contact."""
+    t = arrays["t"]
+    pairs = {k.removeprefix("avoidance/pairs/"): v for k, v in arrays.items() if "/pairs/" in k}
+    ranked = sorted(pairs, key=lambda key: float(np.nanmin(pairs[key])))[:closest]
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for index, key in enumerate(ranked):
+        ax.plot(t, pairs[key], color=_COLORS[index % len(_COLORS)], label=key)
+    margin = float(arrays.get("avoidance/safety_margin", np.array(0.0)))
+    if margin > 0:
+        ax.axhline(margin, color="k", linestyle="--", linewidth=1.0, label="safety margin")
+    ax.axhline(0.0, color="r", linestyle=":", linewidth=1.0, label="contact")
+    if not ranked:
+        ax.text(
+            0.5, 0.5, "no pair came within influence distance", ha="center", transform=ax.transAxes
+        )
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    shown = f"closest {len(ranked)} of {len(pairs)} pairs in range" if pairs else "no pair in range"
+    ax.set_title(f"Distances between collision geometries ({shown})")
+    ax.legend(loc="best", fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -177,7 +206,21 @@ def _planar_path(arrays, name: str, meta) -> np.ndarray:
 
 def _draw_agent(ax, arrays, meta, name: str, color: str) -> None:
     """Path (with headings for wheeled robots), start and goal of one agent."""
-    _draw_path(ax, _planar_path(arrays, name, meta), color, _label(name, meta))
+    path = _planar_path(arrays, name, meta)
+    _draw_path(ax, path, color, _label(name, meta))
+    influence = meta.get(name, {}).get("influence")
+    if influence and path.shape[1] == 3:
+        # Influence circle at the end: body radius + ρ₀ about the axle midpoint.
+        circle = plt.Circle(
+            (path[-1, 0], path[-1, 1]),
+            influence["body_radius"] + influence["distance"],
+            color=color,
+            fill=False,
+            linestyle="--",
+            linewidth=0.8,
+            alpha=0.6,
+        )
+        ax.add_patch(circle)
     goal = meta.get(name, {}).get("goal_s")
     if goal is not None and len(goal) >= 2:
         ax.plot(

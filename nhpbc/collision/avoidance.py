@@ -1,0 +1,320 @@
+r"""Sensing for inter-agent avoidance: distances, witness points, repulsion (docs/theory.md §10).
+
+Sensing is local and separate from the communication graph: every agent
+reacts to whichever agent comes within its own influence distance, whether
+or not they talk. One :meth:`Avoidance.update` per evaluation of the team's
+laws
+
+1. places every agent's collision pieces for its configuration;
+2. keeps the agent pairs whose bounding spheres are within the influence
+   distance (the broad phase, :mod:`nhpbc.collision.broadphase`), then the
+   piece pairs whose bounding spheres are (vectorised);
+3. asks the distance backend (coal or python-fcl) for the signed distance
+   and witness points of each remaining piece pair; the distance between two
+   agents ρ_ij is the smallest over their piece pairs (the distance between
+   the two sets), so the field is continuous even where the closest pieces
+   change;
+4. gives agent i, for each agent j within its influence,
+   U_i += U(ρ_ij), ∂U_i/∂q_i += U'(ρ_ij) ∇_i ρ_ij and the Gauss–Newton
+   Hessian U'' ∇ρ ∇ρᵀ, with ∇_i ρ = ∓ J_i(p)ᵀ n from the witness point and
+   the agent's point Jacobian, and writes them into the agent's
+   :class:`~nhpbc.potentials.repulsive_potential.RepulsionPotential`.
+
+The approach speed of a pair, v = -ρ̇ = -nᵀ (J_b q̇_b - J_a q̇_a), feeds the
+velocity-dependent field. Pairs named in ``exclude`` (docking partners whose
+contact is the goal) are never sensed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
+from .broadphase import candidate_pairs
+from .distance import DistanceBackend, DistanceResult
+from .geometry import AgentGeometry, bounding_spheres
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The distance between two agents and where it is attained.
+
+    Attributes:
+        a: index of the first agent (a < b).
+        b: index of the second agent.
+        distance: signed distance between their geometries [m].
+        point_a: witness point on a, world [3].
+        point_b: witness point on b, world [3].
+        normal: unit normal from a to b [3].
+        piece_a: index of a's closest piece.
+        piece_b: index of b's closest piece.
+        approach_speed: -ρ̇ [m/s] (positive when closing in).
+        gradient_a: ∂ρ/∂q_a [n_a].
+        gradient_b: ∂ρ/∂q_b [n_b].
+    """
+
+    a: int
+    b: int
+    distance: float
+    point_a: Array
+    point_b: Array
+    normal: Array
+    piece_a: int
+    piece_b: int
+    approach_speed: float
+    gradient_a: Array = field(repr=False)
+    gradient_b: Array = field(repr=False)
+
+
+class Avoidance:
+    """Distances between agents and the repulsion each agent feels (module docstring)."""
+
+    def __init__(
+        self,
+        names: Sequence[str],
+        geometries: Sequence[AgentGeometry],
+        fields: Sequence[RepulsivePotential],
+        backend: DistanceBackend,
+        safety_margin: float = 0.0,
+        exclude: Iterable[tuple[str, str]] = (),
+        repulsions: Sequence[RepulsionPotential | None] | None = None,
+    ) -> None:
+        """Build the sensing layer.
+
+        Args:
+            names: agent names, in the order of the other arguments.
+            geometries: each agent's collision geometry.
+            fields: each agent's repulsive field (its own gain and influence).
+            backend: the distance backend.
+            safety_margin: distance [m] below which a run is reported unsafe.
+            exclude: pairs of agent names that are never sensed.
+            repulsions: each agent's controller-side potential to write, or
+                None for an agent that does not react (an obstacle).
+        """
+        if not (len(names) == len(geometries) == len(fields)):
+            raise ValueError("names, geometries and fields must have the same length")
+        self.names = list(names)
+        self.geometries = list(geometries)
+        self.fields = list(fields)
+        self.backend = backend
+        self.safety_margin = float(safety_margin)
+        index = {name: i for i, name in enumerate(self.names)}
+        self.excluded = {tuple(sorted((index[a], index[b]))) for a, b in exclude}
+        self.repulsions = list(repulsions) if repulsions is not None else [None] * len(names)
+        self._base_influence = np.array([f.influence_distance for f in self.fields])
+        self._decelerations = np.array(
+            [np.inf if f.max_deceleration is None else f.max_deceleration for f in self.fields]
+        )
+        self.contacts: list[Contact] = []
+        self.pair_evaluations = 0
+
+    # -- sensing ---------------------------------------------------------------
+
+    def _influence_bounds(self, speeds: Array) -> Array:
+        """Per-agent cutoff: ρ₀ widened by the largest possible approach speed."""
+        closing = speeds + float(np.max(speeds, initial=0.0))
+        return self._base_influence + closing * closing / (2.0 * self._decelerations)
+
+    def sense(self, qs: Sequence[Array], qdots: Sequence[Array] | None = None) -> list[Contact]:
+        """Contacts of every pair within influence distance at configurations ``qs``."""
+        for geometry, q in zip(self.geometries, qs, strict=True):
+            geometry.update(q)
+        centers, radii = bounding_spheres(self.geometries)
+        if qdots is None or not np.any(np.isfinite(self._decelerations)):
+            speeds = np.zeros(len(qs))  # static fields: the cutoff does not depend on speed
+        else:
+            speeds = np.array(
+                [_speed_bound(g, q, qd) for g, q, qd in zip(self.geometries, qs, qdots, strict=True)]
+            )
+        influence = self._influence_bounds(speeds)
+        pairs = candidate_pairs(centers, radii, influence)
+        contacts = []
+        for a, b in pairs:
+            a, b = int(a), int(b)
+            if (a, b) in self.excluded:
+                continue
+            cutoff = float(max(influence[a], influence[b]))
+            contact = self._closest(a, b, cutoff, qdots)
+            if contact is not None:
+                contacts.append(contact)
+        self.contacts = contacts
+        return contacts
+
+    def _closest(
+        self, a: int, b: int, cutoff: float, qdots: Sequence[Array] | None
+    ) -> Contact | None:
+        ga, gb = self.geometries[a], self.geometries[b]
+        ca, cb = ga.piece_centers(), gb.piece_centers()
+        gaps = (
+            np.linalg.norm(ca[:, None, :] - cb[None, :, :], axis=2)
+            - ga.piece_radii()[:, None]
+            - gb.piece_radii()[None, :]
+        )
+        ks, ls = np.nonzero(gaps <= cutoff)
+        if ks.size == 0:
+            return None
+        best = None
+        best_pieces = (0, 0)
+        # Nearest bounding spheres first: the true minimum is usually among them.
+        for k, l in sorted(zip(ks.tolist(), ls.tolist(), strict=True), key=lambda kl: gaps[kl]):
+            if best is not None and gaps[k, l] > best.distance:
+                continue  # cannot beat the best distance found so far
+            result = self.backend.distance(
+                ga.pieces[k].handle, ga.piece_pose(k), gb.pieces[l].handle, gb.piece_pose(l)
+            )
+            self.pair_evaluations += 1
+            if best is None or result.distance < best.distance:
+                # Copies: a backend may reuse its result buffers on the next call.
+                best = DistanceResult(
+                    float(result.distance),
+                    np.array(result.point_a, dtype=float),
+                    np.array(result.point_b, dtype=float),
+                    np.array(result.normal, dtype=float),
+                )
+                best_pieces = (k, l)
+        assert best is not None
+        if best.distance > cutoff:
+            return None
+        k, l = best_pieces
+        J_a = ga.compute_point_jacobian(k, best.point_a)
+        J_b = gb.compute_point_jacobian(l, best.point_b)
+        # The witness points define the normal of separated shapes (what ρ's
+        # gradient needs); the backend's normal only where they coincide.
+        offset = np.asarray(best.point_b) - np.asarray(best.point_a)
+        gap = float(np.linalg.norm(offset))
+        n = offset / gap if best.distance > 0.0 and gap > 1e-12 else np.asarray(best.normal)
+        gradient_a = -(n @ J_a)
+        gradient_b = n @ J_b
+        approach = 0.0
+        if qdots is not None:
+            approach = -float(gradient_a @ qdots[a] + gradient_b @ qdots[b])
+        return Contact(
+            a,
+            b,
+            float(best.distance),
+            np.asarray(best.point_a, dtype=float),
+            np.asarray(best.point_b, dtype=float),
+            np.asarray(n, dtype=float),
+            k,
+            l,
+            approach,
+            gradient_a,
+            gradient_b,
+        )
+
+    # -- repulsion -------------------------------------------------------------
+
+    def compute_repulsion(
+        self, i: int, contacts: Sequence[Contact]
+    ) -> tuple[float, Array, Array, list[int]]:
+        """U_i, ∂U_i/∂q_i, its Gauss–Newton Hessian, and the agents within i's influence."""
+        n = self.geometries[i].n
+        value, gradient, hessian = 0.0, np.zeros(n), np.zeros((n, n))
+        sources: list[int] = []
+        field_i = self.fields[i]
+        for c in contacts:
+            if i not in (c.a, c.b):
+                continue
+            rho_0 = float(field_i.compute_influence(c.approach_speed))
+            if c.distance >= rho_0:
+                continue
+            grad_rho = c.gradient_a if i == c.a else c.gradient_b
+            value += float(field_i.compute_value(c.distance, c.approach_speed))
+            gradient += float(field_i.compute_derivative(c.distance, c.approach_speed)) * grad_rho
+            second = float(field_i.compute_second_derivative(c.distance, c.approach_speed))
+            hessian += second * np.outer(grad_rho, grad_rho)
+            sources.append(c.b if i == c.a else c.a)
+        return value, gradient, hessian, sources
+
+    def update(
+        self, qs: Sequence[Array], qdots: Sequence[Array] | None = None
+    ) -> list[Contact]:
+        """Sense at ``qs`` and write every reacting agent's repulsion."""
+        contacts = self.sense(qs, qdots)
+        touched: dict[int, list[Contact]] = {}
+        for c in contacts:
+            touched.setdefault(c.a, []).append(c)
+            touched.setdefault(c.b, []).append(c)
+        for i, repulsion in enumerate(self.repulsions):
+            if repulsion is None:
+                continue
+            if i not in touched:
+                repulsion.clear(qs[i])
+                continue
+            value, gradient, hessian, _ = self.compute_repulsion(i, touched[i])
+            repulsion.set(qs[i], value, gradient, hessian)
+        return contacts
+
+    def repulsion_at(self, i: int, q: Array) -> tuple[float, Array, Array]:
+        """Agent i's repulsion at its configuration ``q``, the others where last sensed.
+
+        Approach speeds are those of the last :meth:`update` (zero for a pair
+        not then in range).
+        """
+        geometry = self.geometries[i]
+        geometry.update(q)
+        center, radius = geometry.bounding_sphere()
+        speeds = {(c.a, c.b): c.approach_speed for c in self.contacts}
+        contacts = []
+        for j, other in enumerate(self.geometries):
+            if j == i or tuple(sorted((i, j))) in self.excluded:
+                continue
+            cutoff = float(
+                max(
+                    self.fields[i].compute_influence(speeds.get(tuple(sorted((i, j))), 0.0)),
+                    self.fields[j].compute_influence(speeds.get(tuple(sorted((i, j))), 0.0)),
+                )
+            )
+            other_center, other_radius = other.bounding_sphere()
+            if np.linalg.norm(center - other_center) - radius - other_radius > cutoff:
+                continue
+            a, b = (i, j) if i < j else (j, i)
+            contact = self._closest(a, b, cutoff, None)
+            if contact is not None:
+                speed = speeds.get((a, b), 0.0)
+                contacts.append(dataclasses.replace(contact, approach_speed=speed))
+        value, gradient, hessian, _ = self.compute_repulsion(i, contacts)
+        return value, gradient, hessian
+
+    def make_provider(self, i: int) -> Callable[[Array], tuple[float, Array, Array]]:
+        """The provider of agent i's :class:`RepulsionPotential` (see :meth:`repulsion_at`)."""
+        return lambda q: self.repulsion_at(i, q)
+
+    def active_sources(self, i: int) -> list[str]:
+        """Names of the agents whose field agent i felt at the last update."""
+        _, _, _, sources = self.compute_repulsion(i, self.contacts)
+        return [self.names[j] for j in sources]
+
+    def describe(self) -> str:
+        """Short description."""
+        return (
+            f"avoidance: {self.backend.name} distances, {len(self.names)} agents, "
+            f"safety margin {self.safety_margin:g} m"
+        )
+
+
+def _speed_bound(geometry: AgentGeometry, q: Array, qdot: Array) -> float:
+    """An upper bound on the speed of any point of the agent [m/s]."""
+    centers = geometry.piece_centers()
+    radii = geometry.piece_radii()
+    worst = 0.0
+    for k in range(len(geometry.pieces)):
+        J = geometry.compute_point_jacobian(k, centers[k])
+        # Speed of the piece's origin plus what rotation adds within its radius.
+        spin = radii[k] * _angular_speed(geometry, q, qdot)
+        worst = max(worst, float(np.linalg.norm(J @ qdot)) + spin)
+    return worst
+
+
+def _angular_speed(geometry: AgentGeometry, q: Array, qdot: Array) -> float:
+    # Planar bases turn at |θ̇|; for chains, Σ|q̇| bounds the angular speed of any link.
+    if geometry.n == 3 and hasattr(geometry, "local_rotations"):
+        return abs(float(qdot[2]))
+    return float(np.sum(np.abs(qdot)))

@@ -1,0 +1,126 @@
+"""Avoidance: distance gradients, repulsion in the laws, honest outcomes (docs/theory.md §10)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nhpbc.collision.avoidance import Avoidance
+from nhpbc.collision.distance import make_backend
+from nhpbc.collision.geometry import PinocchioGeometry, PlanarBodyGeometry
+from nhpbc.potentials.repulsive_potential import RepulsivePotential
+from nhpbc.robots import load_robot, place_in_world, world_placement
+
+ROOT = Path(__file__).resolve().parents[1]
+DDR = ROOT / "urdf" / "diff_drive" / "diff_drive.urdf"
+ARM = ROOT / "urdf" / "arm3" / "arm3.urdf"
+
+
+def _arm(position, yaw, backend):
+    robot = load_robot(str(ARM))
+    place_in_world(robot, world_placement(position, yaw))
+    return PinocchioGeometry(robot.model, robot.collision_model, backend)
+
+
+def _ddr(backend):
+    return PlanarBodyGeometry(load_robot(str(DDR)), backend)
+
+
+def _avoidance(geometries, rho_0=2.0, gain=0.2, max_deceleration=None):
+    backend = make_backend("coal")
+    fields = [RepulsivePotential(gain, rho_0, max_deceleration) for _ in geometries]
+    return Avoidance([f"a{i}" for i in range(len(geometries))], geometries, fields, backend)
+
+
+def _distance(avoidance, qs):
+    contacts = avoidance.sense(qs)
+    assert len(contacts) == 1
+    return contacts[0]
+
+
+def _check_gradient(avoidance, qs, h=1e-6, tol=1e-6):
+    contact = _distance(avoidance, qs)
+    for side, gradient in ((0, contact.gradient_a), (1, contact.gradient_b)):
+        fd = np.zeros_like(gradient)
+        for k in range(gradient.size):
+            plus = [q.copy() for q in qs]
+            minus = [q.copy() for q in qs]
+            plus[side][k] += h
+            minus[side][k] -= h
+            fd[k] = (_distance(avoidance, plus).distance - _distance(avoidance, minus).distance) / (
+                2 * h
+            )
+        assert np.allclose(gradient, fd, atol=tol), (side, gradient, fd)
+    return contact
+
+
+def test_planar_distance_gradient_matches_finite_differences():
+    backend = make_backend("coal")
+    avoidance = _avoidance([_ddr(backend), _ddr(backend)])
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        qa = np.array([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        angle = rng.uniform(-np.pi, np.pi)
+        qb = np.array([0.9 * np.cos(angle), 0.9 * np.sin(angle), rng.uniform(-np.pi, np.pi)])
+        contact = _check_gradient(avoidance, [qa, qb])
+        assert 0.0 < contact.distance < 0.9
+
+
+def test_arm_distance_gradient_matches_finite_differences():
+    backend = make_backend("coal")
+    avoidance = _avoidance([_arm([0, 0, 0], 0.0, backend), _arm([1.6, 0.1, 0], np.pi, backend)])
+    rng = np.random.default_rng(6)
+    checked = 0
+    while checked < 5:
+        qa = rng.uniform([-0.6, 0.0, -1.2], [0.6, 0.6, -0.2])
+        qb = rng.uniform([-0.6, 0.0, -1.2], [0.6, 0.6, -0.2])
+        contacts = avoidance.sense([qa, qb])
+        # ρ > 0: the gradient of a penetration depth is EPA's, not exact.
+        if len(contacts) != 1 or contacts[0].distance < 0.02:
+            continue
+        _check_gradient(avoidance, [qa, qb], tol=2e-6)
+        checked += 1
+
+
+def test_arm_and_wheeled_robot_gradient_and_repulsion_gradient():
+    backend = make_backend("coal")
+    avoidance = _avoidance([_arm([0, 0, 0], 0.0, backend), _ddr(backend)], rho_0=1.5)
+    qs = [np.array([0.2, 0.9, -1.4]), np.array([0.9, 0.3, 0.4])]
+    _check_gradient(avoidance, qs, tol=2e-6)
+    # U_i's gradient is U'(ρ) ∇ρ: check it against differences of U_i itself.
+    for i in (0, 1):
+        value, gradient, _, sources = avoidance.compute_repulsion(i, avoidance.sense(qs))
+        assert sources == [1 - i] and value > 0
+        h = 1e-6
+        for k in range(gradient.size):
+            plus = [q.copy() for q in qs]
+            minus = [q.copy() for q in qs]
+            plus[i][k] += h
+            minus[i][k] -= h
+            up = avoidance.compute_repulsion(i, avoidance.sense(plus))[0]
+            down = avoidance.compute_repulsion(i, avoidance.sense(minus))[0]
+            assert gradient[k] == pytest.approx((up - down) / (2 * h), rel=1e-5, abs=1e-6)
+
+
+def test_approach_speed_is_minus_the_rate_of_the_distance():
+    backend = make_backend("coal")
+    avoidance = _avoidance([_ddr(backend), _ddr(backend)], max_deceleration=1.0)
+    qa, qb = np.array([0.0, 0.0, 0.3]), np.array([0.8, 0.4, 2.0])
+    va, vb = np.array([0.4, 0.1, 0.5]), np.array([-0.3, 0.0, -0.2])
+    contact = avoidance.sense([qa, qb], [va, vb])[0]
+    h = 1e-6
+    later = _distance(avoidance, [qa + h * va, qb + h * vb]).distance
+    earlier = _distance(avoidance, [qa - h * va, qb - h * vb]).distance
+    assert contact.approach_speed == pytest.approx(-(later - earlier) / (2 * h), rel=1e-6)
+
+
+def test_pairs_beyond_the_influence_distance_and_excluded_pairs_are_not_sensed():
+    backend = make_backend("coal")
+    geometries = [_ddr(backend), _ddr(backend), _ddr(backend)]
+    fields = [RepulsivePotential(0.2, 0.5) for _ in geometries]
+    avoidance = Avoidance(["a", "b", "c"], geometries, fields, backend, exclude=[("a", "b")])
+    qs = [np.array([0.0, 0.0, 0.0]), np.array([0.8, 0.0, 0.0]), np.array([0.0, 0.75, 0.0])]
+    contacts = avoidance.sense(qs)
+    assert [(c.a, c.b) for c in contacts] == [(0, 2)]
+    far = [qs[0], qs[1], np.array([5.0, 5.0, 0.0])]
+    assert avoidance.sense(far) == []
