@@ -6,6 +6,13 @@
 # above the floor, is a component the robots cannot move; the arms take it.
 # The two pairs agree separately (require_connected: false).
 #
+# Robots and arms share the floor: every pair senses the others' collision
+# geometry (FCL distances on the URDF pieces) and is repelled by Khatib's
+# field, except the two docking pairs, whose contact is the goal. The run
+# reports the closest approach in summary.json (avoidance.min_distance); on
+# these paths no pair comes within the 0.4 m influence distance, so the fields
+# stay silent and the run is the one without avoidance.
+#
 # Wheeled agents use the proposed law with the network potential in place of
 # V_ds (docs/theory.md §9); arms use M_d = M with gravity compensation and no
 # potential of their own. Gains are ours (the paper gives none).
@@ -14,6 +21,13 @@ description: two differential drives and two arm3 manipulators; end effectors me
 duration: 16.0
 log_rate: 50
 integrator: {method: DOP853, rtol: 1.0e-8, atol: 1.0e-10}
+avoidance:
+  gain: 0.05
+  influence_distance: 0.4
+  safety_margin: 0.05
+  gyroscopic: 5.0
+  report_distance: 3.0  # log the closest approach even when no field acts
+  exclude: [[arm1, robot1], [arm2, robot2]]
 agents:
   - name: robot1
     model: &ddr {type: urdf_wheeled, urdf: ../urdf/diff_drive/diff_drive.urdf}

@@ -23,3 +23,14 @@ def paper_run(tmp_path_factory):
     with np.load(out / "trajectory.npz") as data:
         arrays = {key: data[key] for key in data.files}
     return code, out, summary, arrays
+
+
+#: Lines that tests want shown in the terminal summary (e.g. deadlock counts).
+REPORT: list[str] = []
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    if REPORT:
+        terminalreporter.section("nhpbc measurements")
+        for line in REPORT:
+            terminalreporter.write_line(line)

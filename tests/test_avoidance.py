@@ -124,3 +124,74 @@ def test_pairs_beyond_the_influence_distance_and_excluded_pairs_are_not_sensed()
     assert [(c.a, c.b) for c in contacts] == [(0, 2)]
     far = [qs[0], qs[1], np.array([5.0, 5.0, 0.0])]
     assert avoidance.sense(far) == []
+
+
+# -- bad input: exit 2 with the field named, from validate and run alike ------
+
+_TWO_DDR = """
+name: two
+duration: 1.0
+avoidance: {avoidance}
+agents:
+  - name: a
+    model: {model}
+    initial: {{q: [-1.0, 0.0, 0.0]}}
+    controller: {{type: pcd_ida_pbc, goal: {{s: [1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05, reduced_damping: [10.0, 1.0]}}
+  - name: b
+    model: {model}
+    initial: {{q: [1.0, 0.05, 3.14159]}}
+    controller: {{type: pcd_ida_pbc, goal: {{s: [-1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05, reduced_damping: [10.0, 1.0]}}
+"""
+_URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
+
+
+@pytest.mark.parametrize(
+    "avoidance, model, field",
+    [
+        ("{gain: -0.1}", _URDF_DDR, "avoidance.gain"),
+        ("{influence_distance: -0.5}", _URDF_DDR, "avoidance.influence_distance"),
+        ("{influence_distance: 0.1, safety_margin: 0.2}", _URDF_DDR, "avoidance.influence_distance"),
+        (
+            "{agents: {a: {influence_distance: 0.05}}, safety_margin: 0.1}",
+            _URDF_DDR,
+            "avoidance.agents.a.influence_distance",
+        ),
+        ("{exclude: [[a, c]]}", _URDF_DDR, "avoidance.exclude[0]"),
+        ("{agents: {c: {gain: 1.0}}}", _URDF_DDR, "avoidance.agents.c"),
+        ("{backend: bullet}", _URDF_DDR, "avoidance.backend"),
+        ("{velocity_dependent: {max_deceleration: 0.0}}", _URDF_DDR, "max_deceleration"),
+        (
+            "{}",
+            "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05, half_track: 0.2}",
+            "agents[0].model",
+        ),
+    ],
+)
+def test_bad_avoidance_input_exits_2_naming_the_field(avoidance, model, field, tmp_path, capsys):
+    from nhpbc.cli import main
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(_TWO_DDR.format(avoidance=avoidance, model=model))
+    for command in (["validate", str(path)], ["run", str(path), "-o", str(tmp_path / "out")]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert field in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_gyroscopic_term_on_an_arm_is_refused():
+    from nhpbc.exceptions import ConfigurationError
+    from nhpbc.io import load_scenario
+
+    import yaml
+
+    data = yaml.safe_load((ROOT / "scenarios" / "arms_crossing.yaml").read_text())
+    data["avoidance"]["agents"] = {"a": {"gyroscopic": 2.0}}
+    for agent in data["agents"]:
+        agent["model"]["urdf"] = str(ARM)
+    from nhpbc.io import scenario_from_dict
+
+    with pytest.raises(ConfigurationError) as info:
+        scenario_from_dict(data)
+    assert "gyroscopic" in str(info.value)
+    assert load_scenario  # the public loader is the same path

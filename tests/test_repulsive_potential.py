@@ -90,3 +90,27 @@ def test_repulsion_potential_resenses_at_another_configuration():
     bare.set(q0, 1.0, np.zeros(2), np.zeros((2, 2)))
     with pytest.raises(RuntimeError):
         bare.compute_value(q1)
+
+
+def test_steering_field_is_khatib_far_and_linear_with_bounded_force_near():
+    field = RepulsivePotential(gain=0.2, influence_distance=0.6)
+    F_s = field.steering_force
+    assert F_s == pytest.approx(4 * 0.2 / 0.6**3)
+    rho_s = field.compute_saturation_distance()
+    assert -float(field.compute_derivative(rho_s)) == pytest.approx(F_s, rel=1e-12)
+    for rho in (0.59, 0.4, rho_s + 1e-9):
+        u, du, d2u = field.compute_steering_terms(rho)
+        assert u == pytest.approx(float(field.compute_value(rho)), rel=1e-9)
+        assert du == pytest.approx(float(field.compute_derivative(rho)), rel=1e-6)
+    # Below ρ_s: linear, C¹ at ρ_s, force never above F_s.
+    u_at, du_at, _ = field.compute_steering_terms(rho_s)
+    for rho in (rho_s - 1e-9, 0.1, 0.01, 0.0):
+        u, du, d2u = field.compute_steering_terms(rho)
+        assert du == pytest.approx(-F_s) and d2u == 0.0
+        assert u == pytest.approx(u_at + F_s * (rho_s - rho))
+    assert du_at == pytest.approx(-F_s, rel=1e-9)
+
+
+def test_saturation_distance_grows_with_the_approach_speed():
+    field = RepulsivePotential(gain=0.2, influence_distance=0.6, max_deceleration=1.0)
+    assert field.compute_saturation_distance(1.0) > field.compute_saturation_distance(0.0)

@@ -226,7 +226,12 @@ def test_team_outputs(tmp_path):
 
 def test_paper_heterogeneous_end_effectors_meet_the_plates():
     scenario = load_scenario(SCENARIOS / "paper_heterogeneous.yaml")
-    result = simulate(scenario.agents, scenario.options, graph=scenario.graph)
+    result = simulate(
+        scenario.agents, scenario.options, graph=scenario.graph, avoidance=scenario.avoidance
+    )
+    # Robots and arms share the floor: nobody came near another's geometry.
+    closest = result.avoidance.closest
+    assert closest is not None and closest[0] > scenario.avoidance.safety_margin
     for key, errors in result.team.edge_errors.items():
         assert errors[-1] <= 0.01, key
         below = np.flatnonzero(errors > 0.01)

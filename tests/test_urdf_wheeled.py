@@ -151,3 +151,19 @@ def test_renamed_split(body):
         UrdfWheeledModel(
             body, [["sin(psi) * east"], ["-cos(psi)"]], s_names=("east", "north"), r_name="psi"
         )
+
+
+def test_built_in_kind_closed_forms_equal_the_declared_expressions(body):
+    """The fast path of constraints: differential_drive equals A_s given as expressions."""
+    import dataclasses
+
+    lateral = dataclasses.replace(body, com_lateral_offset=0.03)  # exercise every M entry
+    fast = UrdfWheeledModel(lateral, "differential_drive")
+    declared = UrdfWheeledModel(lateral, [["sin(theta)"], ["-cos(theta)"]])
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-3, 3, 3)
+        p_t = rng.uniform(-1, 1, 2)
+        a, b = fast.reduce(q, p_t), declared.reduce(q, p_t)
+        for field in ("S", "M_t", "F_t", "nu", "qdot", "Y", "dH_dq"):
+            assert np.allclose(getattr(a, field), getattr(b, field), atol=1e-13), field

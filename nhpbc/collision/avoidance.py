@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -85,6 +86,7 @@ class Avoidance:
         safety_margin: float = 0.0,
         exclude: Iterable[tuple[str, str]] = (),
         repulsions: Sequence[RepulsionPotential | None] | None = None,
+        report_distance: float | None = None,
     ) -> None:
         """Build the sensing layer.
 
@@ -97,6 +99,9 @@ class Avoidance:
             exclude: pairs of agent names that are never sensed.
             repulsions: each agent's controller-side potential to write, or
                 None for an agent that does not react (an obstacle).
+            report_distance: how much farther than the influence distance the
+                logs measure distances [m]; default the largest influence
+                distance.
         """
         if not (len(names) == len(geometries) == len(fields)):
             raise ValueError("names, geometries and fields must have the same length")
@@ -112,6 +117,9 @@ class Avoidance:
         self._decelerations = np.array(
             [np.inf if f.max_deceleration is None else f.max_deceleration for f in self.fields]
         )
+        self.report_distance = (
+            float(np.max(self._base_influence)) if report_distance is None else report_distance
+        )
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
 
@@ -122,8 +130,14 @@ class Avoidance:
         closing = speeds + float(np.max(speeds, initial=0.0))
         return self._base_influence + closing * closing / (2.0 * self._decelerations)
 
-    def sense(self, qs: Sequence[Array], qdots: Sequence[Array] | None = None) -> list[Contact]:
-        """Contacts of every pair within influence distance at configurations ``qs``."""
+    def sense(
+        self, qs: Sequence[Array], qdots: Sequence[Array] | None = None, margin: float = 0.0
+    ) -> list[Contact]:
+        """Contacts of every pair within influence distance (+ ``margin``) at ``qs``.
+
+        A positive ``margin`` senses farther than any field reaches, for the
+        logs (the repulsion still only counts pairs within influence).
+        """
         for geometry, q in zip(self.geometries, qs, strict=True):
             geometry.update(q)
         centers, radii = bounding_spheres(self.geometries)
@@ -133,7 +147,7 @@ class Avoidance:
             speeds = np.array(
                 [_speed_bound(g, q, qd) for g, q, qd in zip(self.geometries, qs, qdots, strict=True)]
             )
-        influence = self._influence_bounds(speeds)
+        influence = self._influence_bounds(speeds) + margin
         pairs = candidate_pairs(centers, radii, influence)
         contacts = []
         for a, b in pairs:
@@ -215,8 +229,16 @@ class Avoidance:
         self, i: int, contacts: Sequence[Contact]
     ) -> tuple[float, Array, Array, list[int]]:
         """U_i, ∂U_i/∂q_i, its Gauss–Newton Hessian, and the agents within i's influence."""
+        value, gradient, hessian, _, sources = self._repulsion(i, contacts)
+        return value, gradient, hessian, sources
+
+    def _repulsion(
+        self, i: int, contacts: Sequence[Contact]
+    ) -> tuple[float, Array, Array, tuple[float, Array, Array], list[int]]:
+        """As :meth:`compute_repulsion`, plus (U_s, ∂U_s/∂q, Hessian) of the saturated field."""
         n = self.geometries[i].n
         value, gradient, hessian = 0.0, np.zeros(n), np.zeros((n, n))
+        value_s, gradient_s, hessian_s = 0.0, np.zeros(n), np.zeros((n, n))
         sources: list[int] = []
         field_i = self.fields[i]
         for c in contacts:
@@ -226,12 +248,17 @@ class Avoidance:
             if c.distance >= rho_0:
                 continue
             grad_rho = c.gradient_a if i == c.a else c.gradient_b
+            outer = np.outer(grad_rho, grad_rho)
             value += float(field_i.compute_value(c.distance, c.approach_speed))
             gradient += float(field_i.compute_derivative(c.distance, c.approach_speed)) * grad_rho
             second = float(field_i.compute_second_derivative(c.distance, c.approach_speed))
-            hessian += second * np.outer(grad_rho, grad_rho)
+            hessian += second * outer
+            u_s, du_s, d2u_s = field_i.compute_steering_terms(c.distance, c.approach_speed)
+            value_s += u_s
+            gradient_s += du_s * grad_rho
+            hessian_s += d2u_s * outer
             sources.append(c.b if i == c.a else c.a)
-        return value, gradient, hessian, sources
+        return value, gradient, hessian, (value_s, gradient_s, hessian_s), sources
 
     def update(
         self, qs: Sequence[Array], qdots: Sequence[Array] | None = None
@@ -248,11 +275,13 @@ class Avoidance:
             if i not in touched:
                 repulsion.clear(qs[i])
                 continue
-            value, gradient, hessian, _ = self.compute_repulsion(i, touched[i])
-            repulsion.set(qs[i], value, gradient, hessian)
+            value, gradient, hessian, steering, _ = self._repulsion(i, touched[i])
+            repulsion.set(qs[i], value, gradient, hessian, steering)
         return contacts
 
-    def repulsion_at(self, i: int, q: Array) -> tuple[float, Array, Array]:
+    def repulsion_at(
+        self, i: int, q: Array
+    ) -> tuple[float, Array, Array, tuple[float, Array, Array]]:
         """Agent i's repulsion at its configuration ``q``, the others where last sensed.
 
         Approach speeds are those of the last :meth:`update` (zero for a pair
@@ -280,10 +309,10 @@ class Avoidance:
             if contact is not None:
                 speed = speeds.get((a, b), 0.0)
                 contacts.append(dataclasses.replace(contact, approach_speed=speed))
-        value, gradient, hessian, _ = self.compute_repulsion(i, contacts)
-        return value, gradient, hessian
+        value, gradient, hessian, steering, _ = self._repulsion(i, contacts)
+        return value, gradient, hessian, steering
 
-    def make_provider(self, i: int) -> Callable[[Array], tuple[float, Array, Array]]:
+    def make_provider(self, i: int) -> Callable[[Array], tuple[Any, ...]]:
         """The provider of agent i's :class:`RepulsionPotential` (see :meth:`repulsion_at`)."""
         return lambda q: self.repulsion_at(i, q)
 

@@ -189,6 +189,9 @@ def gyroscopic_interconnection(
 class PcdController(IdaPbcController):
     """Proposed IDA-PBC + PCD law with the paper's non-smooth potential."""
 
+    #: Supports the gyroscopic avoidance term (a forward speed and a turn rate).
+    gyroscopic = True
+
     guard_names = ("branch_switch", "stall", "aligned")
 
     def __init__(
@@ -290,11 +293,16 @@ class PcdController(IdaPbcController):
         self.pcd_model: PcdModel = model
         self._build_branches(V_ds)
 
-    def _build_branches(self, shaping: Potential) -> None:
-        """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold."""
+    def _build_branches(self, shaping: Potential, steered: Potential | None = None) -> None:
+        """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold.
+
+        ``steered`` is the potential whose s-gradient g the steering term
+        aligns with (default ``shaping``; with avoidance, V_ds + U_s).
+        """
         model = self.pcd_model
-        self.shaping = shaping
-        self.potential = SumPotential([shaping, SteeringPotential(model, shaping, self.Q_r)])
+        steered = shaping if steered is None else steered
+        self.shaping = steered
+        self.potential = SumPotential([shaping, SteeringPotential(model, steered, self.Q_r)])
         self._hold: Potential | None = None
         if self.goal_r is not None and self.Q_r_goal is not None:
             hold_r = QuadraticPotential(
@@ -315,7 +323,10 @@ class PcdController(IdaPbcController):
         """
         self.repulsion_term = repulsion
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
-        self._build_branches(SumPotential([V_ds, repulsion]))
+        # The full field acts on the translation; the steering term sees its
+        # saturated form U_s (RepulsivePotential.compute_steering_terms).
+        steering = getattr(repulsion, "steering", repulsion)
+        self._build_branches(SumPotential([V_ds, repulsion]), SumPotential([V_ds, steering]))
         if gyroscopic:
             base = self.J.copy()
             self._J_function = gyroscopic_interconnection(

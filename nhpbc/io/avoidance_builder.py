@@ -12,6 +12,8 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 
+import numpy as np
+
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
 from ..collision.geometry import AgentGeometry, PinocchioGeometry, PlanarBodyGeometry
@@ -99,6 +101,7 @@ def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
                 None if velocity is None else velocity.max_deceleration,
                 min_distance=min(1e-3, 0.5 * rho_0),
                 field=where,
+                steering_force=spec.steering_force,
             )
         )
         geometries.append(_geometry(agent, f"agents[{i}].model", backend, templates))
@@ -110,6 +113,7 @@ def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
         backend,
         safety_margin=spec.safety_margin,
         exclude=[(a, b) for a, b in spec.exclude],
+        report_distance=spec.report_distance,
     )
     repulsions: list[RepulsionPotential | None] = []
     for i, agent in enumerate(agents):
@@ -117,8 +121,13 @@ def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
             repulsions.append(None)
             continue
         repulsion = RepulsionPotential(geometries[i].n, provider=avoidance.make_provider(i))
+        if spec.steering_rotation and getattr(agent.controller, "gyroscopic", False):
+            c, s = np.cos(spec.steering_rotation), np.sin(spec.steering_rotation)
+            repulsion.steering.rotation = np.array([[c, -s], [s, c]])
         override = spec.agents.get(agent.name)
-        gyroscopic = spec.gyroscopic
+        # The section's γ applies to the agents that have a turn rate to couple
+        # (wheeled); a per-agent γ on any other agent is an error of the file.
+        gyroscopic = spec.gyroscopic if getattr(agent.controller, "gyroscopic", False) else 0.0
         if override is not None and override.gyroscopic is not None:
             gyroscopic = override.gyroscopic
         field_i = fields[i]

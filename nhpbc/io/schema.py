@@ -489,6 +489,26 @@ class AvoidanceSpec(_Strict):
         description="γ [N·s/m] of a skew (power-neutral) coupling of forward speed and turn rate "
         "in others' fields, wheeled agents only: breaks head-on deadlocks, keeps passivity",
     )
+    report_distance: float | None = Field(
+        None,
+        gt=0,
+        description="the logs measure distances this far beyond the influence distance [m] "
+        "(default: the influence distance), so the closest approach is known even when no field "
+        "acted",
+    )
+    steering_force: float | None = Field(
+        None,
+        gt=0,
+        description="wheeled agents: the largest repulsion [N] their steering term sees (the "
+        "field is continued linearly below the distance where it is reached); default 4 η/ρ₀³",
+    )
+    steering_rotation: float = Field(
+        0.0,
+        ge=-3.1416,
+        le=3.1416,
+        description="wheeled agents: the repulsion the steering term sees is rotated by this "
+        "angle [rad] (keep-right rule; 0 = pure APF); the storage function is kept",
+    )
     exclude: list[list[str]] = Field(
         default_factory=list,
         description="pairs of agent names never sensed (docking partners whose contact is the goal)",

@@ -176,6 +176,8 @@ class UrdfWheeledModel(PcdModel):
         self.coordinate_names = tuple(names)
         self._r_name = r_name
         self.body = body
+        # A built-in kind is A_s = (sin r, -cos r): closed forms, no expression evaluation.
+        self._rolling = isinstance(constraint, str)
         if isinstance(constraint, str):
             if constraint not in CONSTRAINT_KINDS:
                 raise NotFound(
@@ -246,12 +248,46 @@ class UrdfWheeledModel(PcdModel):
     # -- the declared constraint ---------------------------------------------
 
     def constraint_matrix_s(self, r: npt.NDArray) -> npt.NDArray:
-        """A_s(θ) evaluated from the parsed expressions."""
+        """A_s(θ) evaluated from the parsed expressions (closed form for a built-in kind)."""
+        if self._rolling:
+            return np.array([[np.sin(r[0])], [-np.cos(r[0])]])
         return self.A_s.evaluate({self._r_name: r[0]})
 
     def constraint_matrix_s_jacobian(self, r: Array) -> Array:
         """∂A_s/∂θ from the symbolic derivative of the expressions."""
+        if self._rolling:
+            return np.array([[[np.cos(r[0])]], [[np.sin(r[0])]]])
         return self.A_s.evaluate_jacobian({self._r_name: r[0]}, [self._r_name])
+
+    def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
+        """S(θ) = blockdiag(D_s, 1); closed form for a built-in kind (the heading)."""
+        if not self._rolling:
+            return super().velocity_basis(q)
+        c, s = np.cos(q[2]), np.sin(q[2])
+        return np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]], dtype=np.result_type(q, float))
+
+    def velocity_basis_jacobian(self, q: Array) -> Array:
+        """∂S/∂q; closed form for a built-in kind: only ∂S_1/∂θ ≠ 0."""
+        if not self._rolling:
+            return super().velocity_basis_jacobian(q)
+        dS = np.zeros((3, 2, 3))
+        dS[0, 0, 2] = -np.sin(q[2])
+        dS[1, 0, 2] = np.cos(q[2])
+        return dS
+
+    def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
+        """q̇ᵀ (∂M/∂q_l) q̇: only l = θ, 2 q̇ᵀ T' M_b Tᵀ q̇."""
+        c, s = np.cos(q[2]), np.sin(q[2])
+        T = self._rotation(q[2])
+        dT = np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
+        out = np.zeros(3)
+        out[2] = 2.0 * float((qdot @ dT) @ self._M_body @ (T.T @ qdot))
+        return out
+
+    def unconstrained_basis_s(self, r: npt.NDArray) -> npt.NDArray:
+        """D_s = (-a₂, a₁): the generalized cross product of the base class, in closed form."""
+        A = self.constraint_matrix_s(r)
+        return np.array([[-A[1, 0]], [A[0, 0]]])
 
     def unconstrained_basis_s_jacobian(self, r: Array) -> Array:
         """∂D_s/∂θ with D_s = (-a₂, a₁) the cross product of A_s = (a₁, a₂)."""

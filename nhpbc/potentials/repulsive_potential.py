@@ -33,6 +33,7 @@ when geometries touch or overlap (the run then reports ``collided``).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -51,6 +52,7 @@ class RepulsivePotential:
         max_deceleration: float | None = None,
         min_distance: float = 1e-3,
         field: str = "avoidance",
+        steering_force: float | None = None,
     ) -> None:
         """Build the field.
 
@@ -61,6 +63,9 @@ class RepulsivePotential:
                 variant; None for Khatib's static field.
             min_distance: ρ is floored here [m] so that U stays finite.
             field: YAML field for error messages.
+            steering_force: F_s > 0 [N], the largest repulsion a wheeled
+                agent's steering term sees (:meth:`compute_steering_terms`);
+                default the force at half the influence distance, 4 η / ρ₀³.
         """
         for name, value in (("gain", gain), ("influence_distance", influence_distance)):
             if not (np.isfinite(value) and value > 0.0):
@@ -83,6 +88,13 @@ class RepulsivePotential:
         self.influence_distance = float(influence_distance)
         self.max_deceleration = None if max_deceleration is None else float(max_deceleration)
         self.min_distance = float(min_distance)
+        if steering_force is None:
+            steering_force = 4.0 * self.gain / self.influence_distance**3
+        if not (np.isfinite(steering_force) and steering_force > 0.0):
+            raise ConfigurationError(
+                f"{field}.steering_force", f"must be a positive number, got {steering_force}"
+            )
+        self.steering_force = float(steering_force)
 
     @property
     def velocity_dependent(self) -> bool:
@@ -124,6 +136,44 @@ class RepulsivePotential:
         r2 = r * r
         return np.where(active, self.gain * (1.0 / (r2 * r2) + 2.0 * excess / (r2 * r)), 0.0)
 
+    def compute_saturation_distance(self, approach_speed: float = 0.0) -> float:
+        """ρ_s where the field's force reaches the steering force: -U'(ρ_s) = F_s [m].
+
+        With x = 1/ρ, η (x - x₀) x² = F_s is a cubic with one root above x₀.
+        """
+        x0 = 1.0 / float(self.compute_influence(approach_speed))
+        c = self.steering_force / self.gain
+        x = x0 + max(c ** (1.0 / 3.0), c / (x0 * x0))  # an upper bound of the root
+        for _ in range(60):  # Newton from above: monotone for this convex cubic
+            f = (x - x0) * x * x - c
+            x_next = x - f / (3.0 * x * x - 2.0 * x0 * x)
+            if abs(x_next - x) <= 1e-15 * x:
+                x = x_next
+                break
+            x = x_next
+        return 1.0 / x
+
+    def compute_steering_terms(
+        self, rho: float, approach_speed: float = 0.0
+    ) -> tuple[float, float, float]:
+        """(U_s, U_s', U_s'') of the field the steering term sees.
+
+        U_s = U for ρ ≥ ρ_s and continues U linearly below it (C¹), so its
+        force never exceeds the steering force F_s. Wheeled agents build their
+        steering term on g = ∂(V_ds + U_s)/∂s: the quadratic steering potential
+        ½ Q_r (A_sᵀ g)² would otherwise grow like 1/ρ⁴ and spin the robot
+        near contact. The full field U still acts on the translation.
+        """
+        rho_s = self.compute_saturation_distance(approach_speed)
+        if rho >= rho_s:
+            return (
+                float(self.compute_value(rho, approach_speed)),
+                float(self.compute_derivative(rho, approach_speed)),
+                float(self.compute_second_derivative(rho, approach_speed)),
+            )
+        at = float(self.compute_value(rho_s, approach_speed))
+        return at + self.steering_force * (rho_s - rho), -self.steering_force, 0.0
+
     def describe(self) -> str:
         """Short description."""
         text = f"APF η = {self.gain:g}, ρ₀ = {self.influence_distance:g} m"
@@ -144,23 +194,34 @@ class RepulsionPotential(Potential):
     an error of the caller.
     """
 
-    def __init__(
-        self, n: int, provider: Callable[[Array], tuple[float, Array, Array]] | None = None
-    ) -> None:
-        """Args: n: size of the agent's q; provider: q ↦ (U, ∂U/∂q, Hessian)."""
+    def __init__(self, n: int, provider: Callable[[Array], tuple[Any, ...]] | None = None) -> None:
+        """Args: n: size of the agent's q; provider: q ↦ the arguments of :meth:`set` after q."""
         self.n = n
         self.provider = provider
+        self.steering = _SteeringView(self)
         self._q: Array | None = None
         self.value = 0.0
         self.gradient = np.zeros(n)
         self.hessian = np.zeros((n, n))
 
-    def set(self, q: Array, value: float, gradient: Array, hessian: Array) -> None:
-        """Store U_i, ∂U_i/∂q [n] and ∂²U_i/∂q² [n, n] at ``q``."""
+    def set(
+        self,
+        q: Array,
+        value: float,
+        gradient: Array,
+        hessian: Array,
+        steering: tuple[float, Array, Array] | None = None,
+    ) -> None:
+        """Store U_i, ∂U_i/∂q [n] and ∂²U_i/∂q² [n, n] at ``q``.
+
+        ``steering`` is the same triple for the saturated field U_s (see
+        :meth:`RepulsivePotential.compute_steering_terms`); default U itself.
+        """
         self._q = np.array(q, dtype=float)
         self.value = float(value)
         self.gradient = gradient
         self.hessian = hessian
+        self.steering.values = (value, gradient, hessian) if steering is None else steering
 
     def clear(self, q: Array | None = None) -> None:
         """No agent within range at ``q`` (None: never sensed): U_i = 0."""
@@ -168,6 +229,7 @@ class RepulsionPotential(Potential):
         self.value = 0.0
         self.gradient = np.zeros(self.n)
         self.hessian = np.zeros((self.n, self.n))
+        self.steering.values = (0.0, self.gradient, self.hessian)
 
     def _check(self, q: Array) -> None:
         if self._q is None or np.array_equal(q, self._q):
@@ -190,3 +252,51 @@ class RepulsionPotential(Potential):
         """Gauss–Newton ∂²U_i/∂q² at the sensed q [n, n]."""
         self._check(q)
         return self.hessian
+
+
+class _SteeringView(Potential):
+    """U_s, the saturated field of a :class:`RepulsionPotential`, as a steering term sees it.
+
+    With ``rotation`` R (2 × 2, set for wheeled agents by
+    ``avoidance.steering_rotation``), the planar part of the gradient is
+    rotated, g_U = R ∂U_s/∂s, and its Jacobian with it (R times the
+    Hessian's first two rows). g_U is then no longer a gradient, but the
+    steering term ½ Q_r (A_sᵀ g)² built on it is still a function of q, so
+    the closed loop keeps its storage function; what changes is where the
+    heading points near another robot: off to one side, so that a head-on
+    approach is not a balanced saddle with the heading along the line.
+    """
+
+    def __init__(self, parent: RepulsionPotential) -> None:
+        self.parent = parent
+        self.rotation: Array | None = None
+        self.values: tuple[float, Array, Array] = (
+            0.0,
+            np.zeros(parent.n),
+            np.zeros((parent.n, parent.n)),
+        )
+
+    def compute_value(self, q: Array) -> float:
+        """U_s at the sensed q [J]."""
+        self.parent._check(q)
+        return float(self.values[0])
+
+    def compute_gradient(self, q: Array) -> Array:
+        """∂U_s/∂q at the sensed q [n] (planar part rotated by R, if set)."""
+        self.parent._check(q)
+        gradient = self.values[1]
+        if self.rotation is None:
+            return gradient
+        gradient = gradient.copy()
+        gradient[:2] = self.rotation @ gradient[:2]
+        return gradient
+
+    def compute_hessian(self, q: Array) -> Array:
+        """Gauss–Newton ∂²U_s/∂q² at the sensed q [n, n] (its Jacobian once rotated)."""
+        self.parent._check(q)
+        hessian = self.values[2]
+        if self.rotation is None:
+            return hessian
+        hessian = hessian.copy()
+        hessian[:2] = self.rotation @ hessian[:2]
+        return hessian

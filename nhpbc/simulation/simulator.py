@@ -594,7 +594,16 @@ def _assemble(
         states = [team.reduce(i, x) for i in range(len(team.agents))]
         taus = team.inputs(states, modes, t=t_row)
         if avoidance is not None:
-            for c in avoidance.contacts:
+            # Log distances a little beyond the fields' reach: the closest
+            # approach is then known even when no field acted.
+            contacts = avoidance.sense(
+                [s.q for s in states], [s.qdot for s in states], avoidance.report_distance
+            )
+            team._sensed_key = None
+            for c in contacts:
+                best = team.pair_minimum.get((c.a, c.b))
+                if best is None or c.distance < best[0]:
+                    team.pair_minimum[(c.a, c.b)] = (c.distance, t_row)
                 pair_logs.setdefault((c.a, c.b), np.full(rows, np.nan))[row] = c.distance
                 min_distance[row] = min(min_distance[row], c.distance)
         z_now: dict[str, Array] = {}

@@ -83,10 +83,11 @@ class _NetworkSteeringPotential(Potential):
         self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
 
     def _g(self, q: Array) -> Array:
+        """g of the steering term: -Ψ_s u + ∂U_s/∂s (the saturated field)."""
         assert self.u is not None
         g = -self.Psi_s @ self.u
         if self.repulsion is not None:
-            g = g + self.repulsion.compute_gradient(q)[: self.model.n_s]
+            g = g + self.repulsion.steering.compute_gradient(q)[: self.model.n_s]
         return g
 
     def compute_value(self, q: Array) -> float:
@@ -107,8 +108,12 @@ class _NetworkSteeringPotential(Potential):
         gradient = np.zeros(model.n)
         if self.repulsion is not None:
             gradient[n_s:] = self.repulsion.compute_gradient(q)[n_s:]
+        # The translation feels the network and the full field U_i.
+        translation = -self.Psi_s @ self.u  # type: ignore[operator]
+        if self.repulsion is not None:
+            translation = translation + self.repulsion.compute_gradient(q)[:n_s]
         if self.hold is not None:
-            gradient[:n_s] = g
+            gradient[:n_s] = translation
             gradient[n_s:] += self.hold[1] @ (q[n_s:] - self.hold[0])
             return gradient
         A_s = model.constraint_matrix_s(q[n_s:])
@@ -117,8 +122,8 @@ class _NetworkSteeringPotential(Potential):
         dg = np.zeros((n_s, model.n))
         dg[:, :n_s] = self.Psi_s @ self.stiffness @ self.Psi_s.T
         if self.repulsion is not None:
-            dg += self.repulsion.compute_hessian(q)[:n_s]
-        gradient[:n_s] = g
+            dg += self.repulsion.steering.compute_hessian(q)[:n_s]
+        gradient[:n_s] = translation
         gradient += (A_s @ weighted) @ dg
         dA = model.constraint_matrix_s_jacobian(q[n_s:])
         k, p = dA.shape[1], dA.shape[2]
@@ -128,6 +133,9 @@ class _NetworkSteeringPotential(Potential):
 
 class PcdCooperativeController(Controller):
     """The proposed law of a wheeled agent, driven by its neighbours' z."""
+
+    #: Supports the gyroscopic avoidance term (a forward speed and a turn rate).
+    gyroscopic = True
 
     cooperative = True
 

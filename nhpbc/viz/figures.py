@@ -33,6 +33,19 @@ _STYLE = {
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
+#: Above this many agents, figures name them in the title instead of a legend.
+_MAX_LEGEND = 12
+
+
+def _agent_legend(ax, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    """A legend of agents, or a count of them when there are too many to name."""
+    handles, _ = ax.get_legend_handles_labels()
+    if len(handles) <= _MAX_LEGEND:
+        ax.legend(*args, **kwargs)
+    else:
+        ax.text(0.01, 0.98, f"{len(handles)} curves", transform=ax.transAxes, va="top", fontsize=7)
+
+
 def _ordered_names(arrays: Mapping[str, np.ndarray], order: Sequence[str] | None) -> list[str]:
     names = []
     for key in arrays:
@@ -106,7 +119,7 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(loc="best", fontsize=7)
+    _agent_legend(ax, loc="best", fontsize=7)
     ax.set_title("Team paths (o start, * end)")
     fig.tight_layout()
     fig.savefig(path)
@@ -152,7 +165,7 @@ def _consensus(arrays, names, path: Path) -> Path:
         for j in range(dim):
             axes[j, 0].plot(t, z[:, j], color=_COLORS[index % len(_COLORS)], label=name)
             axes[j, 0].set_ylabel(f"z{j + 1}" if dim > 1 else "z")
-    axes[0, 0].legend(loc="best")
+    _agent_legend(axes[0, 0], loc="best")
     axes[0, 0].set_title("Cooperative variables")
     ax = axes[dim, 0]
     for key in sorted(k for k in arrays if k.startswith("edges/")):
@@ -184,7 +197,7 @@ def _trajectories(arrays, meta, names, path: Path) -> Path:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="best")
+    _agent_legend(ax, loc="best")
     ax.set_title("Trajectories (o start, * goal, arrows: heading)")
     fig.tight_layout()
     fig.savefig(path)
@@ -287,7 +300,7 @@ def _time_series(arrays, meta, names, quantity: str, label: str, path: Path) -> 
                     ax.axhline(
                         goal, color=_COLORS[index % len(_COLORS)], linestyle=":", linewidth=1.0
                     )
-    axes[0, 0].legend(loc="best")
+    _agent_legend(axes[0, 0], loc="best")
     axes[0, 0].set_title(label)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
@@ -321,7 +334,7 @@ def _energy(arrays, meta, names, path: Path) -> Path:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("H_d [J]")
     ax.set_title("Desired energy (dashed: mode switches)")
-    ax.legend(loc="best")
+    _agent_legend(ax, loc="best")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

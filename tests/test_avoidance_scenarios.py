@@ -1,0 +1,48 @@
+"""Shipped avoidance scenarios, full length: safe and converged, and unsafe without avoidance."""
+
+import json
+
+import pytest
+import yaml
+from conftest import REPORT, SCENARIOS
+
+from nhpbc.cli import main
+
+
+def _copy(name, tmp_path, **changes):
+    data = yaml.safe_load((SCENARIOS / name).read_text())
+    for agent in data["agents"]:
+        urdf = agent["model"].get("urdf")
+        if urdf is not None and not urdf.startswith("/"):
+            agent["model"]["urdf"] = str((SCENARIOS / urdf).resolve())
+    for key, value in changes.items():
+        if key == "avoidance":
+            data["avoidance"].update(value)
+        else:
+            data[key] = value
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _run(path, out):
+    code = main(["run", str(path), "-o", str(out), "--quiet", "--no-figures", "--no-scene"])
+    return code, json.loads((out / "summary.json").read_text())
+
+
+def test_arms_crossing_converges_above_the_safety_margin(tmp_path):
+    code, summary = _run(SCENARIOS / "arms_crossing.yaml", tmp_path / "on")
+    assert code == 0
+    assert {e["status"] for e in summary["agents"].values()} == {"converged"}
+    entry = summary["avoidance"]
+    assert entry["safe"] and entry["min_distance"]["distance"] > entry["safety_margin"]
+    REPORT.append(f"arms_crossing: closest approach {entry['min_distance']['distance']:.4f} m")
+
+
+def test_arms_crossing_without_avoidance_collides_and_says_so(tmp_path):
+    path = _copy("arms_crossing.yaml", tmp_path, avoidance={"enabled": False})
+    code, summary = _run(path, tmp_path / "off")
+    assert code == 1
+    assert summary["avoidance"]["collided"] and not summary["avoidance"]["safe"]
+    assert {e["status"] for e in summary["agents"].values()} == {"collided"}
+    assert summary["avoidance"]["collisions"][0]["distance"] < 0.0
