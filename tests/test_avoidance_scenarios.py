@@ -46,3 +46,30 @@ def test_arms_crossing_without_avoidance_collides_and_says_so(tmp_path):
     assert summary["avoidance"]["collided"] and not summary["avoidance"]["safe"]
     assert {e["status"] for e in summary["agents"].values()} == {"collided"}
     assert summary["avoidance"]["collisions"][0]["distance"] < 0.0
+
+
+def test_swap_8_ddr_every_robot_converges_above_the_safety_margin(tmp_path):
+    code, summary = _run(SCENARIOS / "swap_8_ddr.yaml", tmp_path / "on")
+    statuses = {name: e["status"] for name, e in summary["agents"].items()}
+    assert code == 0, statuses
+    assert set(statuses.values()) == {"converged"}
+    entry = summary["avoidance"]
+    assert entry["safe"] and entry["min_distance"]["distance"] > entry["safety_margin"]
+    REPORT.append(
+        f"swap_8_ddr: all converged, closest approach {entry['min_distance']['distance']:.4f} m "
+        f"({'--'.join(entry['min_distance']['pair'])} at {entry['min_distance']['time']:.2f} s)"
+    )
+
+
+def test_swap_8_ddr_without_avoidance_collides_and_says_so(tmp_path):
+    path = _copy("swap_8_ddr.yaml", tmp_path, avoidance={"enabled": False}, duration=5.0)
+    code, summary = _run(path, tmp_path / "off")
+    assert code == 1
+    entry = summary["avoidance"]
+    assert entry["collided"] and not entry["safe"] and entry["reacting"] == []
+    collided = [n for n, e in summary["agents"].items() if e["status"] == "collided"]
+    assert len(collided) >= 2
+    REPORT.append(
+        f"swap_8_ddr without avoidance: {len(collided)} robots collided, deepest "
+        f"{min(c['distance'] for c in entry['collisions']):.3f} m"
+    )

@@ -415,3 +415,20 @@ def test_bad_input_subprocess(tmp_path, mutate, field):
         assert process.stdout == ""
         assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scenario.yaml"]
+
+
+@pytest.mark.parametrize(("mutate", "field", "fragments"), CASES)
+def test_validate_catches_it_without_simulating(tmp_path, capsys, monkeypatch, mutate, field, fragments):
+    """`nhpbc validate` finds every case from the files alone: no integrator ever runs."""
+    import nhpbc.simulation
+    import nhpbc.simulation.simulator as simulator
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("validate ran a simulation")
+
+    monkeypatch.setattr(nhpbc.simulation, "simulate", refuse)
+    for name in ("simulate", "_run_continuous", "_run_sampled"):
+        monkeypatch.setattr(simulator, name, refuse)
+    path = _scenario_file(tmp_path, mutate)
+    assert main(["validate", str(path)]) == 2
+    _check_message(capsys.readouterr().err, path, field, fragments)

@@ -110,3 +110,27 @@ def test_robots_lists_shipped_and_example_robots(capsys):
     assert examples["ur5"]["joints_count"] == 6 and "tool0" in examples["ur5"]["frames"]
     assert main(["robots", "--details"]) == 0
     assert "ee_link" in capsys.readouterr().out
+
+
+def test_plot_never_simulates_and_redraws_every_figure(tmp_path, monkeypatch):
+    """`nhpbc plot` reads trajectory.npz and summary.json only (avoidance run: distances too)."""
+    out = tmp_path / "arms"
+    assert main(["run", str(SCENARIOS / "arms_crossing.yaml"), "-o", str(out), "--quiet", "--no-scene"]) == 0
+    written = sorted(p.name for p in (out / "figures").iterdir())
+    assert "distances.png" in written
+    import shutil
+
+    import nhpbc.simulation
+    import nhpbc.simulation.simulator as simulator
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("plot ran a simulation")
+
+    monkeypatch.setattr(nhpbc.simulation, "simulate", refuse)
+    for name in ("simulate", "_run_continuous", "_run_sampled", "_assemble"):
+        monkeypatch.setattr(simulator, name, refuse)
+    shutil.rmtree(out / "figures")
+    for fmt in ("png", "svg", "pdf"):
+        assert main(["plot", str(out), "--format", fmt]) == 0
+        redrawn = sorted(p.stem for p in (out / "figures").glob(f"*.{fmt}"))
+        assert redrawn == sorted(name.removesuffix(".png") for name in written)

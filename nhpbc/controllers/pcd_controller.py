@@ -103,11 +103,17 @@ class StallEscape:
             )
 
 
+def wrap(angle: Array) -> Array:
+    """Angles wrapped to [-π, π)."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
 class PcdMode(NamedTuple):
     """Mode of the proposed controller."""
 
     branch: int  #: STEER (1), HOLD (2) or REAIM (3)
     potential: Potential  #: V_d in this mode
+    aim: Array | None = None  #: r_a, the heading being re-aimed to (REAIM only)
 
 
 def _block_diagonal(upper: Array, lower: Array) -> Array:
@@ -382,7 +388,17 @@ class PcdController(IdaPbcController):
                 )
             else:
                 rate = float(np.linalg.norm(state.qdot[n_s:]))
-                guards[2] = min(cosine - escape.aligned_threshold, escape.rate_threshold - rate)
+                # Back to branch 1 once aligned with g, or once the heading has
+                # settled at its aim r_a: g may have changed since r_a was chosen
+                # (another robot's field came and went), and r_a then no longer
+                # aligns exactly; waiting for 0.999 would hold the robot forever.
+                settled = -1.0
+                if mode.aim is not None:
+                    settled = 1e-3 - float(np.max(np.abs(wrap(state.q[n_s:] - mode.aim))))
+                guards[2] = min(
+                    max(cosine - escape.aligned_threshold, settled),
+                    escape.rate_threshold - rate,
+                )
         return guards
 
     def transition(self, t: float, state: ReducedState, mode: PcdMode, guard: int) -> PcdMode:
@@ -396,8 +412,8 @@ class PcdController(IdaPbcController):
                 self.Q_aim, r_aim, range(self.pcd_model.n_s, self.model.n), self.model.n
             )
             if getattr(self, "repulsion_term", None) is not None:
-                return PcdMode(REAIM, SumPotential([aim, self.repulsion_term]))
-            return PcdMode(REAIM, aim)
+                return PcdMode(REAIM, SumPotential([aim, self.repulsion_term]), r_aim)
+            return PcdMode(REAIM, aim, r_aim)
         return PcdMode(STEER, self.potential)
 
     def _aim(self, state: ReducedState) -> Array:
