@@ -8,13 +8,14 @@ witness-point gradients, and every agent's repulsion. N differential drives
 spacing, so that each robot has a few neighbours within the 0.5 m influence
 distance, as in a dense crossing; N = 10, 100, 1000. The growth exponent of
 cost in N is fitted from 100 to 1000. Then swarm_100_ddr (if present) is run
-for its realtime factor. Writes benchmarks/results/avoidance.json.
+for its realtime factor over its first 10 s. Writes benchmarks/results/avoidance.json.
 
 Target (issue): 1000 robots' avoidance step ≤ 5 ms on one core.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import time
@@ -78,6 +79,9 @@ def _swarm() -> dict | None:
     from nhpbc.simulation import simulate
 
     scenario = load_scenario(path)
+    # The first 10 s (the streams meet in the middle later): the full 90 s run
+    # is timed by `nhpbc run scenarios/swarm_100_ddr.yaml` (summary.json).
+    scenario.options = dataclasses.replace(scenario.options, duration=10.0)
     start = time.perf_counter()
     result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
     wall = time.perf_counter() - start

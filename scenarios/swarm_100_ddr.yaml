@@ -10,8 +10,13 @@
 # Q_r 0.1 and heading damping 3 N m s keep it stable under the 100 Hz
 # zero-order hold (stiffer settings spun robots up and diverged, measured).
 #
-# This is the scale case of benchmarks/bench_avoidance.py; a robot may end
-# deadlocked or unfinished in the crowd, and the summary says so.
+# This is the scale case of benchmarks/bench_avoidance.py, and an honest one:
+# measured (this file, 90 s simulated in 644 s wall, 0.14x real time), nobody
+# collided (closest approach 0.074 m, r020--r094 at 3.2 s, above the 0.05 m
+# margin), but the four streams jam in the middle: 2 robots converged, 9 are
+# reported deadlock (at rest, held by others' fields) and 89 unfinished, and
+# the run exits 1. Four crossing streams of a hundred nonholonomic robots are
+# beyond what the potential-field design resolves here (docs/theory.md §10.5).
 name: swarm_100_ddr
 description: a hundred differential drives cross a square in four streams, avoiding each other
 duration: 90.0

@@ -167,8 +167,18 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
         ),
     ],
 )
-def test_bad_avoidance_input_exits_2_naming_the_field(avoidance, model, field, tmp_path, capsys):
+def test_bad_avoidance_input_exits_2_naming_the_field(
+    avoidance, model, field, tmp_path, capsys, monkeypatch
+):
+    import nhpbc.simulation
+    import nhpbc.simulation.simulator as simulator
     from nhpbc.cli import main
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("bad input reached the simulator")
+
+    monkeypatch.setattr(nhpbc.simulation, "simulate", refuse)
+    monkeypatch.setattr(simulator, "simulate", refuse)
 
     path = tmp_path / "bad.yaml"
     path.write_text(_TWO_DDR.format(avoidance=avoidance, model=model))
