@@ -35,7 +35,9 @@ TARGET_MS = 5.0
 
 def _team(n: int, spacing: float = 1.0, seed: int = 0) -> tuple[Avoidance, list[np.ndarray]]:
     backend = make_backend("coal")
-    template = PlanarBodyGeometry(load_robot(str(ROOT / "urdf/diff_drive/diff_drive.urdf")), backend)
+    template = PlanarBodyGeometry(
+        load_robot(str(ROOT / "urdf/diff_drive/diff_drive.urdf")), backend
+    )
     import copy
 
     geometries = [copy.copy(template) for _ in range(n)]
@@ -47,7 +49,9 @@ def _team(n: int, spacing: float = 1.0, seed: int = 0) -> tuple[Avoidance, list[
     qs = []
     for i in range(n):
         x, y = (i % side) * spacing, (i // side) * spacing
-        qs.append(np.array([x + rng.uniform(-0.1, 0.1), y + rng.uniform(-0.1, 0.1), rng.uniform(-3, 3)]))
+        qs.append(
+            np.array([x + rng.uniform(-0.1, 0.1), y + rng.uniform(-0.1, 0.1), rng.uniform(-3, 3)])
+        )
     return avoidance, qs
 
 

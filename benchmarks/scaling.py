@@ -51,7 +51,11 @@ def _ring(kind: str, n: int, duration: float) -> dict:
                             float(rng.uniform(-3, 3)),
                         ]
                     },
-                    "controller": {"type": "pcd_ida_pbc", "Q_r": 0.2, "reduced_damping": [8.0, 3.0]},
+                    "controller": {
+                        "type": "pcd_ida_pbc",
+                        "Q_r": 0.2,
+                        "reduced_damping": [8.0, 3.0],
+                    },
                     "cooperative": {"point": [0.0, 0.0]},
                 }
             )
@@ -63,7 +67,9 @@ def _ring(kind: str, n: int, duration: float) -> dict:
                         "type": "urdf",
                         "urdf": ARM,
                         "armature": [0.1, 0.0, 0.0],
-                        "world": {"position": [radius * np.cos(angle), radius * np.sin(angle), 0.0]},
+                        "world": {
+                            "position": [radius * np.cos(angle), radius * np.sin(angle), 0.0]
+                        },
                     },
                     "initial": {"q": [0.0, 0.3, -0.6]},
                     "controller": {"type": "ida_pbc", "K_v": [12.0, 12.0, 6.0]},
@@ -84,13 +90,21 @@ def _ring(kind: str, n: int, duration: float) -> dict:
             if n >= 3
             else [{"kind": "line", "agents": names, "weight": 1.0, "offset": 0.0}],
             "leaders": [
-                {"agent": names[0], "gain": 1.0, "target": [0.0, 0.0] if kind == "ddr" else [0.0, 0.0, 1.2]}
+                {
+                    "agent": names[0],
+                    "gain": 1.0,
+                    "target": [0.0, 0.0] if kind == "ddr" else [0.0, 0.0, 1.2],
+                }
             ],
         }
     else:
         data["graph"] = {
             "leaders": [
-                {"agent": names[0], "gain": 1.0, "target": [0.0, 0.0] if kind == "ddr" else [0.3, 0.3, 1.2]}
+                {
+                    "agent": names[0],
+                    "gain": 1.0,
+                    "target": [0.0, 0.0] if kind == "ddr" else [0.3, 0.3, 1.2],
+                }
             ]
         }
     if kind == "ddr":
@@ -144,7 +158,12 @@ def main() -> dict:
     }
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for rows, label in ((ddr, "differential drives, ring + APF"), (arms, "arm3, ring")):
-        ax.loglog([r["agents"] for r in rows], [r["wall_per_simulated_s"] for r in rows], "o-", label=label)
+        ax.loglog(
+            [r["agents"] for r in rows],
+            [r["wall_per_simulated_s"] for r in rows],
+            "o-",
+            label=label,
+        )
     ax.axhline(1.0, color="k", linestyle=":", label="real time")
     ax.set_xlabel("agents N")
     ax.set_ylabel("wall time per simulated second [s]")

@@ -62,7 +62,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--format", default="png", choices=("png", "svg", "pdf"), help="figure format")
     run.add_argument("--no-scene", action="store_true", help="skip scene.html (meshcat recording)")
     run.add_argument(
-        "--fps", type=float, default=30.0, help="frame rate of scene.html (default 30)"
+        "--fps",
+        type=float,
+        default=None,
+        help="frame rate of scene.html (default 30, lower for teams above 10 agents)",
     )
 
     view = commands.add_parser(
@@ -77,7 +80,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     view.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>)")
     view.add_argument("--quiet", action="store_true", help="no progress bar, no report")
-    view.add_argument("--fps", type=float, default=30.0, help="frame rate of the animation")
+    view.add_argument(
+        "--fps", type=float, default=None, help="frame rate of the animation (default as run)"
+    )
     view.add_argument(
         "--serve-for",
         type=float,
@@ -294,7 +299,20 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
     print(f"  results in {output}/ ({written})")
 
 
-def _record_scene(scenario: Any, arrays: dict[str, Any], meta: dict[str, Any], fps: float) -> Any:
+def scene_frame_rate(agents: int, requested: float | None = None) -> float:
+    """Frame rate of scene.html: ``requested``, else 30 fps up to 10 agents, then 300/N (≥ 5).
+
+    A recording's size grows with agents × frames; large teams get fewer
+    frames so that a long run of a hundred robots stays a few megabytes.
+    """
+    if requested is not None:
+        return requested
+    return max(5.0, min(30.0, 300.0 / max(agents, 1)))
+
+
+def _record_scene(
+    scenario: Any, arrays: dict[str, Any], meta: dict[str, Any], fps: float | None
+) -> Any:
     """The run's meshcat recording, or None after a warning (see the module docstring)."""
     import traceback
 
@@ -307,7 +325,8 @@ def _record_scene(scenario: Any, arrays: dict[str, Any], meta: dict[str, Any], f
         from .viz.scene import record_scene
 
         trajectories = {agent.name: arrays[f"{agent.name}/q"] for agent in scenario.agents}
-        recording, _ = record_scene(scenario, arrays["t"], trajectories, influence, fps=fps)
+        rate = scene_frame_rate(len(scenario.agents), fps)
+        recording, _ = record_scene(scenario, arrays["t"], trajectories, influence, fps=rate)
         return recording
     except (OSError, ImportError, ValueError, TypeError, NhpbcError) as error:
         print(f"nhpbc: warning: scene.html not written: {error}", file=sys.stderr)

@@ -150,7 +150,11 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
     [
         ("{gain: -0.1}", _URDF_DDR, "avoidance.gain"),
         ("{influence_distance: -0.5}", _URDF_DDR, "avoidance.influence_distance"),
-        ("{influence_distance: 0.1, safety_margin: 0.2}", _URDF_DDR, "avoidance.influence_distance"),
+        (
+            "{influence_distance: 0.1, safety_margin: 0.2}",
+            _URDF_DDR,
+            "avoidance.influence_distance",
+        ),
         (
             "{agents: {a: {influence_distance: 0.05}}, safety_margin: 0.1}",
             _URDF_DDR,
@@ -190,10 +194,10 @@ def test_bad_avoidance_input_exits_2_naming_the_field(
 
 
 def test_gyroscopic_term_on_an_arm_is_refused():
+    import yaml
+
     from nhpbc.exceptions import ConfigurationError
     from nhpbc.io import load_scenario
-
-    import yaml
 
     data = yaml.safe_load((ROOT / "scenarios" / "arms_crossing.yaml").read_text())
     data["avoidance"]["agents"] = {"a": {"gyroscopic": 2.0}}
@@ -205,3 +209,87 @@ def test_gyroscopic_term_on_an_arm_is_refused():
         scenario_from_dict(data)
     assert "gyroscopic" in str(info.value)
     assert load_scenario  # the public loader is the same path
+
+
+def test_underactuated_law_applies_only_the_matched_part_of_the_repulsion():
+    """PVTOL (F̃ is 3 × 2): Δτ = F̃⁺(-M_d M⁻¹ ∂U/∂q), and the logged residual shows the rest."""
+    from nhpbc.controllers.pvtol_controller import PvtolController
+    from nhpbc.linalg import solve
+    from nhpbc.models.pvtol import PvtolModel
+    from nhpbc.potentials.repulsive_potential import RepulsionPotential
+
+    model = PvtolModel()
+    plain = PvtolController(model, goal_z=[0.0, 0.0], K_z=1.0, K_d=2.0)
+    reacting = PvtolController(model, goal_z=[0.0, 0.0], K_z=1.0, K_d=2.0)
+    repulsion = RepulsionPotential(3)
+    reacting.attach_repulsion(repulsion)
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        q = np.concatenate([rng.uniform(-2, 2, 2), rng.uniform(-1, 1, 1)])
+        state = model.reduce(q, rng.normal(0, 1, 3))
+        gradient = rng.normal(0, 1, 3)
+        repulsion.set(q, 0.3, gradient, np.zeros((3, 3)))
+        delta = reacting.compute_input(state) - plain.compute_input(state)
+        M_d, _ = reacting.design.desired_inertia(q)
+        wanted = -M_d @ solve(state.M_t, state.S.T @ gradient)
+        F = state.F_t
+        assert np.allclose(delta, solve(F.T @ F, F.T @ wanted), atol=1e-10)
+        # What F̃ cannot produce is left out, and the matching residual says how much.
+        _, potential = reacting.compute_matching_residuals(state)
+        _, before = plain.compute_matching_residuals(state)
+        assert np.max(np.abs(potential - before)) > 1e-6
+
+
+def test_arm_law_applies_the_full_repulsion_through_the_jacobian():
+    """A fully actuated arm: Δτ = -∂U/∂q exactly (J(p)ᵀ n U' at the witness point)."""
+    import yaml
+
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.potentials.repulsive_potential import RepulsionPotential
+
+    data = yaml.safe_load((ROOT / "scenarios" / "arm3_reach.yaml").read_text())
+    data["agents"][0]["model"]["urdf"] = str(ARM)
+    agent = scenario_from_dict(data).agents[0]
+    plain = agent.controller.compute_input(agent.model.reduce(agent.q0, np.zeros(3)))
+    repulsion = RepulsionPotential(3)
+    agent.controller.attach_repulsion(repulsion)
+    gradient = np.array([0.4, -1.2, 0.7])
+    repulsion.set(agent.q0, 0.1, gradient, np.zeros((3, 3)))
+    reacting = agent.controller.compute_input(agent.model.reduce(agent.q0, np.zeros(3)))
+    assert np.allclose(reacting - plain, -gradient, atol=1e-12)
+
+
+@pytest.mark.parametrize("rotation", [0.0, 1.4])
+def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation):
+    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic here)."""
+    from nhpbc.controllers import PcdController
+    from nhpbc.models import DifferentialDriveModel
+    from nhpbc.potentials.repulsive_potential import RepulsionPotential
+
+    H = np.array([[3.0, 0.5, 0.2], [0.5, 2.0, -0.3], [0.2, -0.3, 0.4]])
+    center = np.array([0.5, -0.2, 0.1])
+
+    def provider(q):
+        e = q - center
+        return 0.5 * e @ H @ e, H @ e, H, (0.5 * e @ H @ e, H @ e, H)
+
+    model = DifferentialDriveModel()
+    law = PcdController(model, goal_s=[2.0, 1.0], Q_s=1.0, Q_r=0.3, reduced_damping=[2.0, 1.0])
+    repulsion = RepulsionPotential(3, provider=provider)
+    if rotation:
+        c, s = np.cos(rotation), np.sin(rotation)
+        repulsion.steering.rotation = np.array([[c, -s], [s, c]])
+    law.attach_repulsion(repulsion)
+    q = np.array([-0.4, 0.3, 0.7])
+    repulsion.set(q, *provider(q))
+    V = law.potential
+    gradient = V.compute_gradient(q)
+    h = 1e-6
+    fd = np.array(
+        [(V.compute_value(q + h * e) - V.compute_value(q - h * e)) / (2 * h) for e in np.eye(3)]
+    )
+    assert np.allclose(gradient, fd, rtol=1e-6, atol=1e-7)
+    # The steering term is built on g_s = ∂V_ds/∂s + R ∂U_s/∂s.
+    g = law.shaping.compute_gradient(q)[:2]
+    R = np.eye(2) if not rotation else repulsion.steering.rotation
+    assert np.allclose(g, (q[:2] - [2.0, 1.0]) + R @ (H @ (q - center))[:2])

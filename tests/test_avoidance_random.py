@@ -55,7 +55,9 @@ def _scenario(rng, index):
             {
                 "name": f"r{i}",
                 "model": {"type": "urdf_wheeled", "urdf": DDR},
-                "initial": {"q": [float(start[0]), float(start[1]), float(rng.uniform(-np.pi, np.pi))]},
+                "initial": {
+                    "q": [float(start[0]), float(start[1]), float(rng.uniform(-np.pi, np.pi))]
+                },
                 "controller": dict(LAW, goal={"s": [float(goal[0]), float(goal[1])]}),
             }
         )

@@ -2,7 +2,6 @@
 
 import json
 
-import pytest
 import yaml
 from conftest import REPORT, SCENARIOS
 

@@ -418,7 +418,9 @@ def test_bad_input_subprocess(tmp_path, mutate, field):
 
 
 @pytest.mark.parametrize(("mutate", "field", "fragments"), CASES)
-def test_validate_catches_it_without_simulating(tmp_path, capsys, monkeypatch, mutate, field, fragments):
+def test_validate_catches_it_without_simulating(
+    tmp_path, capsys, monkeypatch, mutate, field, fragments
+):
     """`nhpbc validate` finds every case from the files alone: no integrator ever runs."""
     import nhpbc.simulation
     import nhpbc.simulation.simulator as simulator

@@ -115,7 +115,12 @@ def test_robots_lists_shipped_and_example_robots(capsys):
 def test_plot_never_simulates_and_redraws_every_figure(tmp_path, monkeypatch):
     """`nhpbc plot` reads trajectory.npz and summary.json only (avoidance run: distances too)."""
     out = tmp_path / "arms"
-    assert main(["run", str(SCENARIOS / "arms_crossing.yaml"), "-o", str(out), "--quiet", "--no-scene"]) == 0
+    assert (
+        main(
+            ["run", str(SCENARIOS / "arms_crossing.yaml"), "-o", str(out), "--quiet", "--no-scene"]
+        )
+        == 0
+    )
     written = sorted(p.name for p in (out / "figures").iterdir())
     assert "distances.png" in written
     import shutil

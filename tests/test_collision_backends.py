@@ -474,3 +474,21 @@ def test_capsule_and_cone_backends_agree(backends, kind):
         pose_a, pose_b = random_poses(a, b, rng, rng.uniform(0.1, 0.3))
         values = [bk.shape_distance(a, pose_a, b, pose_b).distance for bk in backends.values()]
         assert abs(values[0] - values[1]) < 1e-4
+
+
+def test_coal_results_are_not_overwritten_by_the_next_query():
+    """The backend reuses one coal result object; what it returns must be the caller's."""
+    import pinocchio as pin
+
+    from nhpbc.collision.distance import Shape, make_backend
+
+    backend = make_backend("coal")
+    a = backend.prepare(Shape.cylinder(0.05, 0.3))
+    b = backend.prepare(Shape.box([0.2, 0.1, 0.05]))
+    first = backend.distance(
+        a, pin.SE3.Identity(), b, pin.SE3(np.eye(3), np.array([0.6, 0.1, 0.0]))
+    )
+    kept = [np.copy(x) for x in first[1:]]
+    backend.distance(a, pin.SE3.Identity(), b, pin.SE3(np.eye(3), np.array([0.0, -0.5, 0.3])))
+    for before, after in zip(kept, first[1:], strict=True):
+        assert np.array_equal(before, after)

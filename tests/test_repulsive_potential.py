@@ -26,7 +26,8 @@ def test_derivatives_match_finite_differences(approach):
             float(fd), rel=1e-6, abs=1e-7
         )
         fd2 = (
-            field.compute_derivative(rho + h, approach) - field.compute_derivative(rho - h, approach)
+            field.compute_derivative(rho + h, approach)
+            - field.compute_derivative(rho - h, approach)
         ) / (2 * h)
         assert float(field.compute_second_derivative(rho, approach)) == pytest.approx(
             float(fd2), rel=1e-5, abs=1e-5
@@ -114,3 +115,20 @@ def test_steering_field_is_khatib_far_and_linear_with_bounded_force_near():
 def test_saturation_distance_grows_with_the_approach_speed():
     field = RepulsivePotential(gain=0.2, influence_distance=0.6, max_deceleration=1.0)
     assert field.compute_saturation_distance(1.0) > field.compute_saturation_distance(0.0)
+
+
+@pytest.mark.parametrize("max_deceleration", [None, 1.5])
+def test_scalar_fast_path_equals_the_array_methods(max_deceleration):
+    field = RepulsivePotential(0.2, 0.6, max_deceleration, steering_force=3.0)
+    for rho in (0.0005, 0.01, 0.05, 0.2, 0.45, 0.59, 0.7, 2.0):
+        for v in (0.0, 0.8, -0.5):
+            terms = field.compute_terms(rho, v)
+            expected = (
+                float(field.compute_value(rho, v)),
+                float(field.compute_derivative(rho, v)),
+                float(field.compute_second_derivative(rho, v)),
+                *field.compute_steering_terms(rho, v),
+            )
+            if expected[0] == 0.0:
+                expected = (0.0,) * 6  # beyond the influence: nothing, steering included
+            assert np.allclose(terms, expected, rtol=1e-12, atol=1e-14), (rho, v)

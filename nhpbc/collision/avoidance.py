@@ -145,7 +145,10 @@ class Avoidance:
             speeds = np.zeros(len(qs))  # static fields: the cutoff does not depend on speed
         else:
             speeds = np.array(
-                [_speed_bound(g, q, qd) for g, q, qd in zip(self.geometries, qs, qdots, strict=True)]
+                [
+                    _speed_bound(g, q, qd)
+                    for g, q, qd in zip(self.geometries, qs, qdots, strict=True)
+                ]
             )
         influence = self._influence_bounds(speeds) + margin
         pairs = candidate_pairs(centers, radii, influence)
@@ -244,25 +247,21 @@ class Avoidance:
         for c in contacts:
             if i not in (c.a, c.b):
                 continue
-            rho_0 = float(field_i.compute_influence(c.approach_speed))
-            if c.distance >= rho_0:
-                continue
+            u, du, d2u, u_s, du_s, d2u_s = field_i.compute_terms(c.distance, c.approach_speed)
+            if du == 0.0 and u == 0.0:
+                continue  # beyond this agent's influence distance
             grad_rho = c.gradient_a if i == c.a else c.gradient_b
             outer = np.outer(grad_rho, grad_rho)
-            value += float(field_i.compute_value(c.distance, c.approach_speed))
-            gradient += float(field_i.compute_derivative(c.distance, c.approach_speed)) * grad_rho
-            second = float(field_i.compute_second_derivative(c.distance, c.approach_speed))
-            hessian += second * outer
-            u_s, du_s, d2u_s = field_i.compute_steering_terms(c.distance, c.approach_speed)
+            value += u
+            gradient += du * grad_rho
+            hessian += d2u * outer
             value_s += u_s
             gradient_s += du_s * grad_rho
             hessian_s += d2u_s * outer
             sources.append(c.b if i == c.a else c.a)
         return value, gradient, hessian, (value_s, gradient_s, hessian_s), sources
 
-    def update(
-        self, qs: Sequence[Array], qdots: Sequence[Array] | None = None
-    ) -> list[Contact]:
+    def update(self, qs: Sequence[Array], qdots: Sequence[Array] | None = None) -> list[Contact]:
         """Sense at ``qs`` and write every reacting agent's repulsion."""
         contacts = self.sense(qs, qdots)
         touched: dict[int, list[Contact]] = {}

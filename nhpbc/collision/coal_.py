@@ -112,8 +112,13 @@ class CoalBackend(DistanceBackend):
                 return fixed
         # coal's nearest points are in the world frame, its normal points from
         # shape 1 to shape 2 for either sign: the module's conventions as is.
+        # Copies: the result object is reused, and its arrays would change
+        # under the caller at the next query.
         return DistanceResult(
-            float(value), result.getNearestPoint1(), result.getNearestPoint2(), result.normal
+            float(value),
+            np.array(result.getNearestPoint1(), dtype=float),
+            np.array(result.getNearestPoint2(), dtype=float),
+            np.array(result.normal, dtype=float),
         )
 
 

@@ -178,9 +178,7 @@ class PlanarBodyGeometry(AgentGeometry):
 
     n = 3
 
-    def __init__(
-        self, robot: Any, backend: DistanceBackend, field: str = "avoidance"
-    ) -> None:
+    def __init__(self, robot: Any, backend: DistanceBackend, field: str = "avoidance") -> None:
         """Build the pieces in the base frame (wheels and joints at neutral).
 
         Args:

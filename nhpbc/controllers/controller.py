@@ -84,7 +84,9 @@ class Controller(ABC):
         """Integer label of a mode for logs (1 for a smooth law)."""
         return 1
 
-    def attach_repulsion(self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0) -> None:
+    def attach_repulsion(
+        self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
         """React to the sensed repulsion U_i (a :class:`~nhpbc.potentials.RepulsionPotential`).
 
         Laws that cannot take a repulsive potential refuse, so that a scenario

@@ -30,7 +30,6 @@ each mode it does not rise.
 from __future__ import annotations
 
 from collections.abc import Callable
-
 from dataclasses import dataclass
 from typing import NamedTuple
 

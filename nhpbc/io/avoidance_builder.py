@@ -37,7 +37,9 @@ def _geometry(
         # Robots of one URDF share their (immutable) pieces: load it once.
         if source not in templates:
             templates[source] = PlanarBodyGeometry(
-                load_robot(source, field=field), backend, field  # type: ignore[arg-type]
+                load_robot(source, field=field),
+                backend,
+                field,  # type: ignore[arg-type]
             )
         return copy.copy(templates[source])
     raise ConfigurationError(
@@ -136,9 +138,7 @@ def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
         try:
             agent.controller.attach_repulsion(repulsion, gyroscopic, reference)
         except ConfigurationError as error:
-            raise ConfigurationError(
-                f"agents[{i}].controller", error.problem, error.fix
-            ) from None
+            raise ConfigurationError(f"agents[{i}].controller", error.problem, error.fix) from None
         repulsions.append(repulsion)
     avoidance.repulsions = repulsions
     return avoidance

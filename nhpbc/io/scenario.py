@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
+from ..collision.avoidance import Avoidance
 from ..controllers import (
     BranchSwitch,
     Controller,
@@ -43,8 +44,6 @@ from ..models.cart_pendulum import CartPendulumModel, CartPendulumParameters
 from ..models.point_mass import PointMassModel
 from ..models.pvtol import PvtolModel, PvtolParameters
 from ..models.urdf_wheeled_model import UrdfWheeledModel, wheeled_body_inertia
-from ..collision.avoidance import Avoidance
-from .avoidance_builder import build_avoidance
 from ..potentials.potential import ZeroPotential
 from ..robots import load_robot, place_in_world, world_placement
 from ..simulation import Agent, SimulationOptions
@@ -60,6 +59,7 @@ from ..team import (
     topology_edges,
 )
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
+from .avoidance_builder import build_avoidance
 from .schema import (
     AgentSpec,
     CartPendulumControllerSpec,

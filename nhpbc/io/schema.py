@@ -511,7 +511,7 @@ class AvoidanceSpec(_Strict):
     )
     exclude: list[list[str]] = Field(
         default_factory=list,
-        description="pairs of agent names never sensed (docking partners whose contact is the goal)",
+        description="pairs of agent names never sensed (docking partners: contact is the goal)",
     )
     agents: dict[str, AvoidanceAgentSpec] = Field(
         default_factory=dict, description="per-agent overrides, by agent name"

@@ -95,6 +95,7 @@ class RepulsivePotential:
                 f"{field}.steering_force", f"must be a positive number, got {steering_force}"
             )
         self.steering_force = float(steering_force)
+        self._static_saturation = self.compute_saturation_distance(0.0)
 
     @property
     def velocity_dependent(self) -> bool:
@@ -152,6 +153,38 @@ class RepulsivePotential:
                 break
             x = x_next
         return 1.0 / x
+
+    def compute_terms(
+        self, rho: float, approach_speed: float = 0.0
+    ) -> tuple[float, float, float, float, float, float]:
+        """(U, U', U'', U_s, U_s', U_s'') at one distance, in plain floats.
+
+        The same numbers as :meth:`compute_value`, :meth:`compute_derivative`,
+        :meth:`compute_second_derivative` and :meth:`compute_steering_terms`
+        (a test checks it), without numpy's per-call cost: the avoidance layer
+        evaluates it once per contact and evaluation of the laws.
+        """
+        if self.max_deceleration is None:
+            rho_0 = self.influence_distance
+            rho_s = self._static_saturation
+        else:
+            v = max(approach_speed, 0.0)
+            rho_0 = self.influence_distance + v * v / (2.0 * self.max_deceleration)
+            rho_s = self.compute_saturation_distance(approach_speed)
+        r = max(rho, self.min_distance)
+        if r >= rho_0:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        eta = self.gain
+        excess = 1.0 / r - 1.0 / rho_0
+        r2 = r * r
+        value = 0.5 * eta * excess * excess
+        slope = -eta * excess / r2
+        curvature = eta * (1.0 / (r2 * r2) + 2.0 * excess / (r2 * r))
+        if rho >= rho_s:
+            return value, slope, curvature, value, slope, curvature
+        excess_s = 1.0 / rho_s - 1.0 / rho_0
+        value_s = 0.5 * eta * excess_s * excess_s + self.steering_force * (rho_s - rho)
+        return value, slope, curvature, value_s, -self.steering_force, 0.0
 
     def compute_steering_terms(
         self, rho: float, approach_speed: float = 0.0

@@ -285,7 +285,7 @@ def summarize(
         if not team_entry["consensus"]:
             failed.append("consensus")
             # Members held at rest by another's field: the team is in deadlock.
-            for name, entry in entries.items():
+            for entry in entries.values():
                 if (
                     entry["status"] == "no_goal"
                     and entry["at_rest"]

@@ -687,6 +687,4 @@ def _assemble(
             safety_margin=avoidance.safety_margin,
             reacting=[name for name, r in zip(names, avoidance.repulsions, strict=True) if r],
         )
-    return SimulationResult(
-        t=t, agents=logs, events=events, team=team_log, avoidance=avoidance_log
-    )
+    return SimulationResult(t=t, agents=logs, events=events, team=team_log, avoidance=avoidance_log)

@@ -166,7 +166,9 @@ class CooperativeController(Controller):
         network = solve(F_t.T @ F_t, F_t.T @ force)
         return self.law.compute_input(state, mode) + network
 
-    def attach_repulsion(self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0) -> None:
+    def attach_repulsion(
+        self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
         """The local law reacts to the sensed repulsion (it enters its V_d)."""
         self.law.attach_repulsion(repulsion, gyroscopic, reference)
 

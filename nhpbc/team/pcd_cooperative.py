@@ -83,7 +83,7 @@ class _NetworkSteeringPotential(Potential):
         self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
 
     def _g(self, q: Array) -> Array:
-        """g of the steering term: -Ψ_s u + ∂U_s/∂s (the saturated field)."""
+        """G of the steering term: -Ψ_s u + ∂U_s/∂s (the saturated field)."""
         assert self.u is not None
         g = -self.Psi_s @ self.u
         if self.repulsion is not None:

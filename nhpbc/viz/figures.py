@@ -83,6 +83,7 @@ def draw_figures(
         written.append(_trajectories(arrays, meta, names, directory / f"trajectories.{fmt}"))
         for quantity, label, file in (
             ("q", "q", "states"),
+            ("nu", "ν (reduced velocities, q̇ = S ν)", "velocities"),
             ("p", "p = M q̇", "momenta"),
             ("tau", "τ [N m]", "inputs"),
         ):
@@ -293,7 +294,8 @@ def _time_series(arrays, meta, names, quantity: str, label: str, path: Path) -> 
             ax = axes[j, 0]
             ax.plot(t, data[:, j], color=_COLORS[index % len(_COLORS)], label=name)
             component = component_names[j] if component_names else f"{quantity}{j + 1}"
-            ax.set_ylabel(component if quantity != "p" else f"p{j + 1}")
+            symbol = {"p": "p", "nu": "ν"}.get(quantity)
+            ax.set_ylabel(component if symbol is None else f"{symbol}{j + 1}")
             if quantity == "q":
                 goal = _goal_component(meta.get(name, {}), j)
                 if goal is not None:
