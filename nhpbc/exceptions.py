@@ -83,9 +83,9 @@ class NotInPcdClass(ConfigurationError):
         self.residual = residual
         super().__init__(
             field,
-            f"model is outside the PCD class: {assumption} fails (residual {residual:.3g})",
+            f"model is outside the PCD class: {assumption} (violated by {residual:.3g})",
             "PCD requires A_s(r) to depend on r only and act on s only, M = M(r) and "
-            "M_sr^T D_s = 0; use the 'ida_pbc' controller or change the model",
+            "M_sr^T D_s = 0; change the model or its declared constraint",
         )
 
 

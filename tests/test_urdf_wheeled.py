@@ -85,7 +85,7 @@ def test_closed_loop_matches_the_paper_run():
 
 
 def test_constraint_on_s_is_outside_the_pcd_class(body):
-    with pytest.raises(NotInPcdClass, match="depends on r only"):
+    with pytest.raises(NotInPcdClass, match="must depend on r only, and it uses x"):
         UrdfWheeledModel(body, [["sin(theta + x)"], ["-cos(theta)"]])
     with pytest.raises(ConfigurationError, match="2 x 1"):
         UrdfWheeledModel(body, [["sin(theta)", "1"], ["-cos(theta)", "0"]])
@@ -167,3 +167,14 @@ def test_built_in_kind_closed_forms_equal_the_declared_expressions(body):
         a, b = fast.reduce(q, p_t), declared.reduce(q, p_t)
         for field in ("S", "M_t", "F_t", "nu", "qdot", "Y", "dH_dq"):
             assert np.allclose(getattr(a, field), getattr(b, field), atol=1e-13), field
+
+
+def test_unknown_wheel_joint_names_the_wheels_field(tmp_path, capsys):
+    data = yaml.safe_load((SCENARIOS / "diff_drive_urdf.yaml").read_text())
+    data["agents"][0]["model"]["urdf"] = str(URDF)
+    data["agents"][0]["model"]["wheels"] = ["left_wheel", "right_wheel_joint"]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "agents[0].model.wheels" in err and "left_wheel_joint" in err

@@ -419,7 +419,7 @@ def _build_urdf_model(spec: UrdfModelSpec, field: str, base_dir: Path) -> Pinocc
 def _build_urdf_wheeled(spec: UrdfWheeledSpec, field: str, base_dir: Path) -> UrdfWheeledModel:
     path = Path(spec.urdf)
     source = str(path if path.is_absolute() else base_dir / path)
-    body = wheeled_body_inertia(source, spec.wheels, field=f"{field}.urdf")
+    body = wheeled_body_inertia(source, spec.wheels, field=field)
     changes = {k: v for k, v in spec.overrides.model_dump().items() if v is not None}
     body = dataclasses.replace(body, **changes)
     constraint = spec.constraints if isinstance(spec.constraints, str) else spec.constraints.A_s

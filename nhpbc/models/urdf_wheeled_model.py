@@ -79,7 +79,7 @@ class WheeledBodyInertia:
 def wheeled_body_inertia(
     urdf: str,
     wheels: Sequence[str] = ("left_wheel_joint", "right_wheel_joint"),
-    field: str = "urdf",
+    field: str = "model",
 ) -> WheeledBodyInertia:
     """Mass, centre of mass, yaw inertia and wheel geometry from a URDF.
 
@@ -88,7 +88,7 @@ def wheeled_body_inertia(
         wheels: the two driven wheel joints (left, right).
         field: YAML field for error messages.
     """
-    robot = load_robot(urdf, field=field)
+    robot = load_robot(urdf, field=f"{field}.urdf")
     names = robot.joint_names
     for wheel in wheels:
         if wheel not in names:
@@ -197,7 +197,7 @@ class UrdfWheeledModel(PcdModel):
         if on_s:
             raise NotInPcdClass(
                 where,
-                f"the constraint depends on r only (it uses {', '.join(on_s)}, an s coordinate)",
+                f"A_s must depend on r only, and it uses {', '.join(on_s)}, an s coordinate",
                 1.0,
             )
         if self.A_s.shape != (2, 1):
