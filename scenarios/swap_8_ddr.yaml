@@ -20,7 +20,10 @@
 # (stall_escape, docs/theory.md §6.1).
 # Measured (this file): all eight converge, settling within 5 cm between 15.8
 # and 55.0 s; closest approach 0.070 m (r1--r5 at 9.9 s), above the 0.05 m
-# safety margin; 55 s wall for 60 s simulated.
+# safety margin; 55 s wall for 60 s simulated. It is one working point of a
+# chaotic crowd, not a design with a margin: with η 0.27 / 0.33 (±10 %), 6/8
+# converge at 100 Hz (0.33 diverged after a 6 mm approach), and at 200 Hz
+# 8/8, 5/8 and 2/8 converge for η 0.27, 0.30, 0.33 (docs/known_limits.md).
 #
 # Set avoidance.enabled to false to watch them collide (the run then fails:
 # status collided, exit 1).
