@@ -83,8 +83,11 @@ class AgentGeometry(ABC):
         """∂p/∂q [3, n] of the point of piece ``k`` now at world ``point``."""
 
     def piece_radii(self) -> Array:
-        """Bounding radii of the pieces [P]."""
-        return np.array([piece.radius for piece in self.pieces])
+        """Bounding radii of the pieces [P] (fixed: computed once)."""
+        radii = self.__dict__.get("_radii")
+        if radii is None:
+            radii = self._radii = np.array([piece.radius for piece in self.pieces])
+        return radii
 
     def bounding_sphere(self) -> tuple[Array, float]:
         """A sphere that contains every piece: (centre [3], radius)."""
@@ -199,8 +202,7 @@ class PlanarBodyGeometry(AgentGeometry):
         self.radius = float(
             np.max(np.linalg.norm(self.local_translations, axis=1) + self.piece_radii())
         )
-        self._q = np.zeros(3)
-        self._R = np.eye(3)
+        self.update(np.zeros(3))
 
     @staticmethod
     def rotation(theta: float) -> Array:
@@ -209,27 +211,35 @@ class PlanarBodyGeometry(AgentGeometry):
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
     def update(self, q: Array) -> None:
-        """Store the base pose."""
+        """Store the base pose (placements are computed when first asked for)."""
         self._q = np.asarray(q, dtype=float)
         self._R = self.rotation(float(self._q[2]))
+        self._base = np.array([self._q[0], self._q[1], 0.0])
+        self._centers: Array | None = None
+        self._poses: dict[int, pin.SE3] = {}
 
     def base(self) -> Array:
         """World position of the axle midpoint [3]."""
-        return np.array([self._q[0], self._q[1], 0.0])
+        return self._base
 
     def piece_centers(self) -> Array:
         """World origins of the pieces [P, 3]."""
-        return self.base() + self.local_translations @ self._R.T
+        if self._centers is None:
+            self._centers = self._base + self.local_translations @ self._R.T
+        return self._centers
 
     def bounding_sphere(self) -> tuple[Array, float]:
         """The sphere about the axle midpoint that contains every piece."""
         return self.base(), self.radius
 
     def piece_pose(self, k: int) -> pin.SE3:
-        """World placement of piece ``k``."""
-        return pin.SE3(
-            self._R @ self.local_rotations[k], self.base() + self._R @ self.local_translations[k]
-        )
+        """World placement of piece ``k`` (computed once per update)."""
+        pose = self._poses.get(k)
+        if pose is None:
+            pose = self._poses[k] = pin.SE3(
+                self._R @ self.local_rotations[k], self._base + self._R @ self.local_translations[k]
+            )
+        return pose
 
     def compute_point_jacobian(self, k: int, point: Array) -> Array:
         """∂p/∂(x, y, θ) = [e_x, e_y, ẑ × (p - base)] [3, 3]."""
