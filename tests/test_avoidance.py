@@ -293,3 +293,20 @@ def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rota
     g = law.shaping.compute_gradient(q)[:2]
     R = np.eye(2) if not rotation else repulsion.steering.rotation
     assert np.allclose(g, (q[:2] - [2.0, 1.0]) + R @ (H @ (q - center))[:2])
+
+
+def test_mapped_urdf_geometry_gradient_for_a_built_in_pvtol():
+    """urdf/pvtol driven by the PVTOL's q = (x, y, θ): ∂ρ/∂q matches finite differences."""
+    from nhpbc.collision.geometry import MappedGeometry
+
+    backend = make_backend("coal")
+    robot = load_robot(str(ROOT / "urdf" / "pvtol" / "pvtol.urdf"))
+    index = [
+        robot.model.joints[robot.model.getJointId(j)].idx_q
+        for j in ("x_joint", "z_joint", "pitch_joint")
+    ]
+    geometries = [
+        MappedGeometry(robot.model, robot.collision_model, index, backend) for _ in range(2)
+    ]
+    avoidance = _avoidance(geometries, rho_0=1.0)
+    _check_gradient(avoidance, [np.array([0.0, 0.0, 0.3]), np.array([0.55, 0.1, -0.4])])

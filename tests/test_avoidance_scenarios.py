@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 import yaml
 from conftest import REPORT, SCENARIOS
 
@@ -72,3 +73,49 @@ def test_swap_8_ddr_without_avoidance_collides_and_says_so(tmp_path):
         f"swap_8_ddr without avoidance: {len(collided)} robots collided, deepest "
         f"{min(c['distance'] for c in entry['collisions']):.3f} m"
     )
+
+
+_PVTOL_PAIR = """
+name: pvtol_pair
+duration: 20.0
+log_rate: 50
+avoidance:
+  enabled: {enabled}
+  gain: 0.05
+  influence_distance: 0.4
+  safety_margin: 0.02
+  agents:
+    a: {{geometry: {{urdf: {urdf}, joints: [x_joint, z_joint, pitch_joint]}}}}
+    b: {{geometry: {{urdf: {urdf}, joints: [x_joint, z_joint, pitch_joint]}}}}
+agents:
+  - name: a
+    model: {{type: pvtol, gravity: 9.81, epsilon: 0.1}}
+    initial: {{q: [-1.5, 0.0, 0.0]}}
+    controller: {{type: pvtol_ida_pbc, goal: {{z: [1.5, 0.05]}}, K_z: 1.0, K_d: 2.0, k1: 2.0}}
+  - name: b
+    model: {{type: pvtol, gravity: 9.81, epsilon: 0.1}}
+    initial: {{q: [1.5, 0.05, 0.0]}}
+    controller: {{type: pvtol_ida_pbc, goal: {{z: [-1.5, 0.0]}}, K_z: 1.0, K_d: 2.0, k1: 2.0}}
+"""
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_two_pvtols_swap_through_matched_repulsion(enabled, tmp_path):
+    """Underactuated agents: only the matched part of the field acts, and it suffices here."""
+    urdf = SCENARIOS.parent / "urdf" / "pvtol" / "pvtol.urdf"
+    path = tmp_path / "pair.yaml"
+    path.write_text(_PVTOL_PAIR.format(enabled=str(enabled).lower(), urdf=urdf))
+    code, summary = _run(path, tmp_path / "out")
+    entry = summary["avoidance"]
+    statuses = {e["status"] for e in summary["agents"].values()}
+    if enabled:
+        assert code == 0 and statuses == {"converged"}
+        assert entry["safe"] and entry["min_distance"]["distance"] > 0.02
+        # The field is not matched: the logged potential matching residual shows it.
+        assert max(e["matching_residual_max"] for e in summary["agents"].values()) > 1e-6
+        REPORT.append(
+            f"two PVTOLs swapping: converged, closest approach "
+            f"{entry['min_distance']['distance']:.4f} m"
+        )
+    else:
+        assert code == 1 and entry["collided"] and "collided" in statuses

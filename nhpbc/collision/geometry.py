@@ -176,6 +176,39 @@ class PinocchioGeometry(AgentGeometry):
         return J[:3] - _skew(offset) @ J[3:]
 
 
+class MappedGeometry(PinocchioGeometry):
+    """A URDF driven by a model whose q are some of its joints, in another order.
+
+    For built-in models without a URDF of their own (``urdf/pvtol`` draws the
+    PVTOL with joints x, z, pitch = the model's (x, y, θ)): coordinate i of
+    the model is the Pinocchio coordinate ``index[i]``; Jacobians are taken
+    in the model's order.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        geometry_model: pin.GeometryModel,
+        index: Sequence[int],
+        backend: DistanceBackend,
+        field: str = "avoidance",
+    ) -> None:
+        """Args: as :class:`PinocchioGeometry`, plus the Pinocchio index of each coordinate."""
+        super().__init__(model, geometry_model, backend, field)
+        self.index = np.asarray(index, dtype=int)
+        self.n = len(self.index)
+
+    def update(self, q: Array) -> None:
+        """Place the pieces for the model's q (other joints at neutral)."""
+        full = pin.neutral(self.model)
+        full[self.index] = q
+        super().update(full)
+
+    def compute_point_jacobian(self, k: int, point: Array) -> Array:
+        """∂p/∂q in the model's coordinates [3, n]."""
+        return super().compute_point_jacobian(k, point)[:, self.index]
+
+
 class PlanarBodyGeometry(AgentGeometry):
     """Pieces rigidly attached to a wheeled base with q = (x, y, θ) (module docstring)."""
 

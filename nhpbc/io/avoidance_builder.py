@@ -11,18 +11,51 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
-from ..collision.geometry import AgentGeometry, PinocchioGeometry, PlanarBodyGeometry
-from ..exceptions import ConfigurationError
+from ..collision.geometry import (
+    AgentGeometry,
+    MappedGeometry,
+    PinocchioGeometry,
+    PlanarBodyGeometry,
+)
+from ..exceptions import ConfigurationError, NotFound
 from ..models.pinocchio_model import PinocchioModel
 from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
 from ..robots import load_robot
 from ..simulation import Agent
-from .schema import AvoidanceSpec
+from .schema import AvoidanceSpec, GeometrySpec
+
+
+def _mapped(
+    agent: Agent, spec: GeometrySpec, field: str, backend: object, base_dir: Path
+) -> AgentGeometry:
+    """Geometry of a URDF whose listed joints are the model's coordinates."""
+    path = Path(spec.urdf)
+    robot = load_robot(str(path if path.is_absolute() else base_dir / path), field=f"{field}.urdf")
+    model = agent.model
+    if len(spec.joints) != model.n:
+        raise ConfigurationError(
+            f"{field}.joints",
+            f"{len(spec.joints)} joints for a model with {model.n} coordinates "
+            f"({', '.join(model.coordinate_names)})",
+            "name one URDF joint per coordinate, in the order of q",
+        )
+    index = []
+    for name in spec.joints:
+        if not robot.model.existJointName(name):
+            raise NotFound(f"{field}.joints", "joint", name, robot.joint_names)
+        joint = robot.model.joints[robot.model.getJointId(name)]
+        if joint.nq != 1 or joint.nv != 1:
+            raise ConfigurationError(
+                f"{field}.joints", f"joint '{name}' has {joint.nq} coordinates; use 1-dof joints"
+            )
+        index.append(joint.idx_q)
+    return MappedGeometry(robot.model, robot.collision_model, index, backend, field)  # type: ignore[arg-type]
 
 
 def _geometry(
@@ -46,12 +79,14 @@ def _geometry(
         field,
         f"agent '{agent.name}' ({model.describe()}) has no collision geometry, "
         "and avoidance needs every agent's",
-        "use model type 'urdf' or 'urdf_wheeled' (a URDF with <collision> elements), "
-        "or remove the avoidance section",
+        "use model type 'urdf' or 'urdf_wheeled' (a URDF with <collision> elements), give "
+        f"avoidance.agents.{agent.name}.geometry, or remove the avoidance section",
     )
 
 
-def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
+def build_avoidance(
+    spec: AvoidanceSpec, agents: Sequence[Agent], base_dir: Path | None = None
+) -> Avoidance:
     """The sensing layer of a scenario, with each reacting controller's repulsion attached.
 
     Raises:
@@ -106,7 +141,13 @@ def build_avoidance(spec: AvoidanceSpec, agents: Sequence[Agent]) -> Avoidance:
                 steering_force=spec.steering_force,
             )
         )
-        geometries.append(_geometry(agent, f"agents[{i}].model", backend, templates))
+        if override is not None and override.geometry is not None:
+            where_geometry = f"avoidance.agents.{agent.name}.geometry"
+            geometries.append(
+                _mapped(agent, override.geometry, where_geometry, backend, base_dir or Path.cwd())
+            )
+        else:
+            geometries.append(_geometry(agent, f"agents[{i}].model", backend, templates))
         reacting.append(spec.enabled and (override is None or override.react))
     avoidance = Avoidance(
         names,

@@ -454,9 +454,21 @@ class VelocityDependentSpec(_Strict):
     )
 
 
+class GeometrySpec(_Strict):
+    """Collision geometry for a model without a URDF of its own (e.g. the PVTOL)."""
+
+    urdf: str = Field(description="URDF whose joints are the model's coordinates")
+    joints: list[str] = Field(
+        min_length=1, description="the URDF joint of each model coordinate, in the order of q"
+    )
+
+
 class AvoidanceAgentSpec(_Strict):
     """Per-agent overrides of the avoidance section."""
 
+    geometry: GeometrySpec | None = Field(
+        None, description="collision geometry from a URDF driven by the model's q (built-in models)"
+    )
     gain: float | None = Field(None, gt=0, description="η of this agent [J·m²]")
     influence_distance: float | None = Field(None, gt=0, description="ρ₀ of this agent [m]")
     velocity_dependent: VelocityDependentSpec | None = None
