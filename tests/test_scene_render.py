@@ -48,8 +48,38 @@ def screenshot(page, folder):
         "--virtual-time-budget=1500",
         page.resolve().as_uri(),
     ]
-    subprocess.run(command, check=True, capture_output=True, timeout=120)
+    _run_chromium(command, png)
     return np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+
+def _run_chromium(command, png, attempts=3, timeout=60):
+    """Run headless Chromium until it has written ``png``.
+
+    Headless Chromium now and then writes its screenshot and then does not
+    exit (seen once in CI: a 120 s timeout). A written screenshot counts; a
+    hung run without one is killed, with its whole process group, and retried.
+    """
+    import os
+    import signal
+
+    for attempt in range(attempts):
+        png.unlink(missing_ok=True)
+        process = subprocess.Popen(
+            command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        )
+        try:
+            _, stderr = process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            if png.exists() and png.stat().st_size > 0:
+                return
+            continue
+        if process.returncode == 0 and png.exists():
+            return
+        if attempt == attempts - 1:
+            raise AssertionError(f"chromium failed ({process.returncode}): {stderr[-2000:]!r}")
+    raise AssertionError(f"chromium wrote no screenshot in {attempts} attempts of {timeout} s")
 
 
 def robot_pixels(pixels, color):
