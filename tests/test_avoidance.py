@@ -197,7 +197,6 @@ def test_gyroscopic_term_on_an_arm_is_refused():
     import yaml
 
     from nhpbc.exceptions import ConfigurationError
-    from nhpbc.io import load_scenario
 
     data = yaml.safe_load((ROOT / "scenarios" / "arms_crossing.yaml").read_text())
     data["avoidance"]["agents"] = {"a": {"gyroscopic": 2.0}}
@@ -207,8 +206,33 @@ def test_gyroscopic_term_on_an_arm_is_refused():
 
     with pytest.raises(ConfigurationError) as info:
         scenario_from_dict(data)
-    assert "gyroscopic" in str(info.value)
-    assert load_scenario  # the public loader is the same path
+    assert "avoidance.agents.a.gyroscopic" in str(info.value)
+
+
+def test_gyroscopic_term_is_skew_switched_by_the_field_and_turns_left():
+    """J(q) = J₀ + γ σ E: wᵀ J w = 0 (power neutral), σ follows U, forward motion turns left."""
+    from nhpbc.controllers import PcdController
+    from nhpbc.models import DifferentialDriveModel
+    from nhpbc.potentials.repulsive_potential import RepulsionPotential
+
+    model = DifferentialDriveModel()
+    plain = PcdController(model, goal_s=[2.0, 0.0], Q_s=1.0, Q_r=0.3, reduced_damping=[2.0, 1.0])
+    law = PcdController(model, goal_s=[2.0, 0.0], Q_s=1.0, Q_r=0.3, reduced_damping=[2.0, 1.0])
+    repulsion = RepulsionPotential(3)
+    law.attach_repulsion(repulsion, gyroscopic=4.0, reference=0.5)
+    q = np.array([0.0, 0.0, 0.0])
+    state = model.reduce(q, model.reduced_momentum(q, np.array([0.8, 0.0])))  # driving forward
+    w = np.linalg.solve(law.desired_kinetic(state).M_d, state.p_t)
+    for value, sigma in ((0.0, 0.0), (0.25, 0.5), (2.0, 1.0)):
+        repulsion.set(q, value, np.zeros(3), np.zeros((3, 3)))
+        J = law.interconnection_for(state)
+        assert np.allclose(J, -J.T) and abs(w @ J @ w) < 1e-15
+        assert J[1, 0] == pytest.approx(4.0 * sigma)
+    # Fully on, at rest elsewhere: the extra torque is +γ v (a left turn), nothing else changes.
+    repulsion.set(q, 2.0, np.zeros(3), np.zeros((3, 3)))
+    delta = law.compute_input(state) - plain.compute_input(state)
+    torque = model.input_matrix(q)[2] @ delta
+    assert torque == pytest.approx(4.0 * w[0], rel=1e-9)
 
 
 def test_underactuated_law_applies_only_the_matched_part_of_the_repulsion():

@@ -167,6 +167,12 @@ def test_built_in_kind_closed_forms_equal_the_declared_expressions(body):
         a, b = fast.reduce(q, p_t), declared.reduce(q, p_t)
         for field in ("S", "M_t", "F_t", "nu", "qdot", "Y", "dH_dq"):
             assert np.allclose(getattr(a, field), getattr(b, field), atol=1e-13), field
+        # The closed-form q̇ᵀ ∂M/∂q q̇ (used by both) against the generic einsum on ∂M/∂q.
+        from nhpbc.models.model import ConstrainedModel
+
+        qdot = rng.normal(0, 1, 3)
+        generic = ConstrainedModel._velocity_quadratic(fast, q, qdot)
+        assert np.allclose(fast._velocity_quadratic(q, qdot), generic, atol=1e-13)
 
 
 def test_unknown_wheel_joint_names_the_wheels_field(tmp_path, capsys):

@@ -38,7 +38,7 @@ import numpy.typing as npt
 from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
 from .broadphase import candidate_pairs
 from .distance import DistanceBackend, DistanceResult
-from .geometry import AgentGeometry, bounding_spheres
+from .geometry import AgentGeometry, PlanarBodyGeometry, bounding_spheres
 
 Array = npt.NDArray[np.float64]
 
@@ -261,9 +261,11 @@ class Avoidance:
             sources.append(c.b if i == c.a else c.a)
         return value, gradient, hessian, (value_s, gradient_s, hessian_s), sources
 
-    def update(self, qs: Sequence[Array], qdots: Sequence[Array] | None = None) -> list[Contact]:
-        """Sense at ``qs`` and write every reacting agent's repulsion."""
-        contacts = self.sense(qs, qdots)
+    def update(
+        self, qs: Sequence[Array], qdots: Sequence[Array] | None = None, margin: float = 0.0
+    ) -> list[Contact]:
+        """Sense at ``qs`` (see :meth:`sense`) and write every reacting agent's repulsion."""
+        contacts = self.sense(qs, qdots, margin)
         touched: dict[int, list[Contact]] = {}
         for c in contacts:
             touched.setdefault(c.a, []).append(c)
@@ -343,6 +345,6 @@ def _speed_bound(geometry: AgentGeometry, q: Array, qdot: Array) -> float:
 
 def _angular_speed(geometry: AgentGeometry, q: Array, qdot: Array) -> float:
     # Planar bases turn at |θ̇|; for chains, Σ|q̇| bounds the angular speed of any link.
-    if geometry.n == 3 and hasattr(geometry, "local_rotations"):
+    if isinstance(geometry, PlanarBodyGeometry):
         return abs(float(qdot[2]))
     return float(np.sum(np.abs(qdot)))

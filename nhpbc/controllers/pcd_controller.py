@@ -194,8 +194,8 @@ def gyroscopic_interconnection(
 class PcdController(IdaPbcController):
     """Proposed IDA-PBC + PCD law with the paper's non-smooth potential."""
 
-    #: Supports the gyroscopic avoidance term (a forward speed and a turn rate).
-    gyroscopic = True
+    #: A wheeled law: accepts the gyroscopic term and the rotated steering field.
+    wheeled_avoidance = True
 
     guard_names = ("branch_switch", "stall", "aligned")
 

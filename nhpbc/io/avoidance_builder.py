@@ -164,13 +164,14 @@ def build_avoidance(
             repulsions.append(None)
             continue
         repulsion = RepulsionPotential(geometries[i].n, provider=avoidance.make_provider(i))
-        if spec.steering_rotation and getattr(agent.controller, "gyroscopic", False):
+        if spec.steering_rotation and getattr(agent.controller, "wheeled_avoidance", False):
             c, s = np.cos(spec.steering_rotation), np.sin(spec.steering_rotation)
             repulsion.steering.rotation = np.array([[c, -s], [s, c]])
         override = spec.agents.get(agent.name)
         # The section's γ applies to the agents that have a turn rate to couple
         # (wheeled); a per-agent γ on any other agent is an error of the file.
-        gyroscopic = spec.gyroscopic if getattr(agent.controller, "gyroscopic", False) else 0.0
+        wheeled = getattr(agent.controller, "wheeled_avoidance", False)
+        gyroscopic = spec.gyroscopic if wheeled else 0.0
         if override is not None and override.gyroscopic is not None:
             gyroscopic = override.gyroscopic
         field_i = fields[i]
@@ -179,7 +180,12 @@ def build_avoidance(
         try:
             agent.controller.attach_repulsion(repulsion, gyroscopic, reference)
         except ConfigurationError as error:
-            raise ConfigurationError(f"agents[{i}].controller", error.problem, error.fix) from None
+            # A setting of this agent's avoidance (γ) is named where it was set;
+            # a law that cannot react at all, by its controller.
+            where = f"agents[{i}].controller"
+            if error.field.startswith("avoidance."):
+                where = f"avoidance.agents.{agent.name}.{error.field.removeprefix('avoidance.')}"
+            raise ConfigurationError(where, error.problem, error.fix) from None
         repulsions.append(repulsion)
     avoidance.repulsions = repulsions
     return avoidance

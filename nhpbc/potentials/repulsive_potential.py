@@ -197,15 +197,8 @@ class RepulsivePotential:
         ½ Q_r (A_sᵀ g)² would otherwise grow like 1/ρ⁴ and spin the robot
         near contact. The full field U still acts on the translation.
         """
-        rho_s = self.compute_saturation_distance(approach_speed)
-        if rho >= rho_s:
-            return (
-                float(self.compute_value(rho, approach_speed)),
-                float(self.compute_derivative(rho, approach_speed)),
-                float(self.compute_second_derivative(rho, approach_speed)),
-            )
-        at = float(self.compute_value(rho_s, approach_speed))
-        return at + self.steering_force * (rho_s - rho), -self.steering_force, 0.0
+        _, _, _, value, slope, curvature = self.compute_terms(rho, approach_speed)
+        return value, slope, curvature
 
     def describe(self) -> str:
         """Short description."""

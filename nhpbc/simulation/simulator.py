@@ -170,16 +170,18 @@ class _Team:
         ):
             raise _Diverged(t, f"{self.agents[i].name}: state became non-finite or unbounded")
 
-    def sense(self, states: list[Any], t: float | None = None) -> list[Any]:
+    def sense(self, states: list[Any], t: float | None = None, margin: float = 0.0) -> list[Any]:
         """Distances and repulsion at ``states``; with ``t``, a true trajectory point.
 
-        Returns the contacts (pairs within influence distance).
+        ``margin`` senses that much beyond the fields' reach (for the logs; the
+        repulsion is the same). Returns the contacts.
         """
         if self.avoidance is None:
             return []
         key = b"".join(state.q.tobytes() + state.qdot.tobytes() for state in states)
+        key += np.float64(margin).tobytes()
         if key != self._sensed_key:
-            self.avoidance.update([s.q for s in states], [s.qdot for s in states])
+            self.avoidance.update([s.q for s in states], [s.qdot for s in states], margin)
             self._sensed_key = key
         contacts = self.avoidance.contacts
         if t is not None:
@@ -190,13 +192,18 @@ class _Team:
         return contacts
 
     def inputs(
-        self, states: list[Any], modes: list[Any] | None = None, t: float | None = None
+        self,
+        states: list[Any],
+        modes: list[Any] | None = None,
+        t: float | None = None,
+        margin: float = 0.0,
     ) -> list[Array]:
         """τ of every agent. Team agents get their neighbours' z and nothing else.
 
-        With avoidance, every agent first senses the others' geometry.
+        With avoidance, every agent first senses the others' geometry
+        (``margin``: see :meth:`sense`).
         """
-        self.sense(states, t)
+        self.sense(states, t, margin)
         modes = self.modes if modes is None else modes
         z = {
             self.agents[i].name: self.agents[i].controller.compute_cooperative_variable(  # type: ignore[attr-defined]
@@ -592,18 +599,12 @@ def _assemble(
     pair_logs: dict[tuple[int, int], Array] = {}
     for row, (t_row, x, modes, segs) in enumerate(samples):
         states = [team.reduce(i, x) for i in range(len(team.agents))]
-        taus = team.inputs(states, modes, t=t_row)
+        # Log distances a little beyond the fields' reach: the closest
+        # approach is then known even when no field acted.
+        margin = avoidance.report_distance if avoidance is not None else 0.0
+        taus = team.inputs(states, modes, t=t_row, margin=margin)
         if avoidance is not None:
-            # Log distances a little beyond the fields' reach: the closest
-            # approach is then known even when no field acted.
-            contacts = avoidance.sense(
-                [s.q for s in states], [s.qdot for s in states], avoidance.report_distance
-            )
-            team._sensed_key = None
-            for c in contacts:
-                best = team.pair_minimum.get((c.a, c.b))
-                if best is None or c.distance < best[0]:
-                    team.pair_minimum[(c.a, c.b)] = (c.distance, t_row)
+            for c in avoidance.contacts:
                 pair_logs.setdefault((c.a, c.b), np.full(rows, np.nan))[row] = c.distance
                 min_distance[row] = min(min_distance[row], c.distance)
         z_now: dict[str, Array] = {}

@@ -134,8 +134,8 @@ class _NetworkSteeringPotential(Potential):
 class PcdCooperativeController(Controller):
     """The proposed law of a wheeled agent, driven by its neighbours' z."""
 
-    #: Supports the gyroscopic avoidance term (a forward speed and a turn rate).
-    gyroscopic = True
+    #: A wheeled law: accepts the gyroscopic term and the rotated steering field.
+    wheeled_avoidance = True
 
     cooperative = True
 
