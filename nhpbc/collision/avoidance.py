@@ -74,6 +74,93 @@ class Contact:
     gradient_b: Array = field(repr=False)
 
 
+@dataclass
+class RepulsionArrays:
+    """Every agent's sensed repulsion, rows in agent order (padded to the largest n).
+
+    Attributes:
+        value: U_i [N].
+        gradient: ∂U_i/∂q_i [N, n_max].
+        hessian: Gauss–Newton ∂²U_i/∂q_i² [N, n_max, n_max].
+        steering_value: U_s,i of the saturated field [N].
+        steering_gradient: ∂U_s,i/∂q_i [N, n_max].
+        steering_hessian: its Gauss–Newton Hessian [N, n_max, n_max].
+        touched: agents with at least one contact [N].
+    """
+
+    value: Array
+    gradient: Array
+    hessian: Array
+    steering_value: Array
+    steering_gradient: Array
+    steering_hessian: Array
+    touched: npt.NDArray[np.bool_]
+
+    @classmethod
+    def zeros(cls, count: int, width: int) -> RepulsionArrays:
+        """No repulsion anywhere."""
+        return cls(
+            np.zeros(count),
+            np.zeros((count, width)),
+            np.zeros((count, width, width)),
+            np.zeros(count),
+            np.zeros((count, width)),
+            np.zeros((count, width, width)),
+            np.zeros(count, dtype=bool),
+        )
+
+
+class _FieldParameters:
+    """The agents' field parameters as arrays (for the vectorised terms)."""
+
+    def __init__(self, fields: Sequence[RepulsivePotential]) -> None:
+        self.gain = np.array([f.gain for f in fields])
+        self.influence = np.array([f.influence_distance for f in fields])
+        self.min_distance = np.array([f.min_distance for f in fields])
+        self.steering_force = np.array([f.steering_force for f in fields])
+        self.saturation = np.array([f._static_saturation for f in fields])
+        self.velocity_dependent = np.array([f.velocity_dependent for f in fields])
+        self.deceleration = np.array(
+            [np.inf if f.max_deceleration is None else f.max_deceleration for f in fields]
+        )
+        self.any_velocity_dependent = bool(np.any(self.velocity_dependent))
+
+
+def _field_terms(
+    fields: Sequence[RepulsivePotential],
+    par: _FieldParameters,
+    agent: npt.NDArray[np.int64],
+    rho: Array,
+    speed: Array,
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """:meth:`RepulsivePotential.compute_terms` for many (agent, ρ, v) at once, operation for operation."""
+    rho_0 = par.influence[agent]
+    rho_s = par.saturation[agent]
+    if par.any_velocity_dependent:
+        dependent = par.velocity_dependent[agent]
+        v = np.maximum(speed, 0.0)
+        widened = par.influence[agent] + v * v / (2.0 * par.deceleration[agent])
+        rho_0 = np.where(dependent, widened, rho_0)
+        rho_s = rho_s.copy()
+        for k in np.flatnonzero(dependent):  # a scalar Newton solve per such contact
+            rho_s[k] = fields[int(agent[k])].compute_saturation_distance(float(speed[k]))
+    eta = par.gain[agent]
+    force = par.steering_force[agent]
+    r = np.maximum(rho, par.min_distance[agent])
+    active = r < rho_0
+    excess = 1.0 / r - 1.0 / rho_0
+    r2 = r * r
+    value = np.where(active, 0.5 * eta * excess * excess, 0.0)
+    slope = np.where(active, -eta * excess / r2, 0.0)
+    curvature = np.where(active, eta * (1.0 / (r2 * r2) + 2.0 * excess / (r2 * r)), 0.0)
+    saturated = active & (rho < rho_s)
+    excess_s = 1.0 / rho_s - 1.0 / rho_0
+    value_s = np.where(saturated, 0.5 * eta * excess_s * excess_s + force * (rho_s - rho), value)
+    slope_s = np.where(saturated, -force, slope)
+    curvature_s = np.where(saturated, 0.0, curvature)
+    return value, slope, curvature, value_s, slope_s, curvature_s
+
+
 class Avoidance:
     """Distances between agents and the repulsion each agent feels (module docstring)."""
 
@@ -122,6 +209,9 @@ class Avoidance:
         )
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
+        self._width = max(g.n for g in self.geometries)
+        self._parameters = _FieldParameters(self.fields)
+        self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
 
     # -- sensing ---------------------------------------------------------------
 
@@ -262,23 +352,81 @@ class Avoidance:
         return value, gradient, hessian, (value_s, gradient_s, hessian_s), sources
 
     def update(
-        self, qs: Sequence[Array], qdots: Sequence[Array] | None = None, margin: float = 0.0
+        self,
+        qs: Sequence[Array],
+        qdots: Sequence[Array] | None = None,
+        margin: float = 0.0,
+        skip: Iterable[int] = (),
     ) -> list[Contact]:
-        """Sense at ``qs`` (see :meth:`sense`) and write every reacting agent's repulsion."""
+        """Sense at ``qs`` (see :meth:`sense`) and write every reacting agent's repulsion.
+
+        The repulsion of every agent is also left in :attr:`arrays` (rows in
+        agent order, padded to the largest n); the agents in ``skip`` (those a
+        batched group evaluates from the arrays) get no per-agent write.
+        """
         contacts = self.sense(qs, qdots, margin)
-        touched: dict[int, list[Contact]] = {}
-        for c in contacts:
-            touched.setdefault(c.a, []).append(c)
-            touched.setdefault(c.b, []).append(c)
+        self.arrays = arrays = self._accumulate(contacts)
+        skipped = set(skip)
         for i, repulsion in enumerate(self.repulsions):
-            if repulsion is None:
+            if repulsion is None or i in skipped:
                 continue
-            if i not in touched:
+            if not arrays.touched[i]:
                 repulsion.clear(qs[i])
                 continue
-            value, gradient, hessian, steering, _ = self._repulsion(i, touched[i])
-            repulsion.set(qs[i], value, gradient, hessian, steering)
+            n = self.geometries[i].n
+            repulsion.set(
+                qs[i],
+                float(arrays.value[i]),
+                arrays.gradient[i, :n].copy(),
+                arrays.hessian[i, :n, :n].copy(),
+                (
+                    float(arrays.steering_value[i]),
+                    arrays.steering_gradient[i, :n].copy(),
+                    arrays.steering_hessian[i, :n, :n].copy(),
+                ),
+            )
         return contacts
+
+    def _accumulate(self, contacts: Sequence[Contact]) -> RepulsionArrays:
+        """Every agent's U_i, ∂U_i/∂q_i and Gauss–Newton Hessian, and the saturated triple.
+
+        The same sums as :meth:`_repulsion`, in the same order (contact by
+        contact, an exact match), with the field terms evaluated for all
+        contacts at once.
+        """
+        count, width = len(self.geometries), self._width
+        arrays = RepulsionArrays.zeros(count, width)
+        if not contacts:
+            return arrays
+        sides = 2 * len(contacts)
+        agent = np.empty(sides, dtype=np.int64)
+        rho = np.empty(sides)
+        speed = np.empty(sides)
+        grad = np.zeros((sides, width))
+        for k, c in enumerate(contacts):
+            agent[2 * k], agent[2 * k + 1] = c.a, c.b
+            rho[2 * k] = rho[2 * k + 1] = c.distance
+            speed[2 * k] = speed[2 * k + 1] = c.approach_speed
+            grad[2 * k, : c.gradient_a.size] = c.gradient_a
+            grad[2 * k + 1, : c.gradient_b.size] = c.gradient_b
+        # The builder attaches the repulsions after construction: read them now.
+        reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
+        keep = np.flatnonzero(reacting[agent])
+        if keep.size == 0:
+            return arrays
+        agent, rho, speed, grad = agent[keep], rho[keep], speed[keep], grad[keep]
+        u, du, d2u, u_s, du_s, d2u_s = _field_terms(
+            self.fields, self._parameters, agent, rho, speed
+        )
+        outer = grad[:, :, None] * grad[:, None, :]
+        np.add.at(arrays.value, agent, u)
+        np.add.at(arrays.gradient, agent, du[:, None] * grad)
+        np.add.at(arrays.hessian, agent, d2u[:, None, None] * outer)
+        np.add.at(arrays.steering_value, agent, u_s)
+        np.add.at(arrays.steering_gradient, agent, du_s[:, None] * grad)
+        np.add.at(arrays.steering_hessian, agent, d2u_s[:, None, None] * outer)
+        arrays.touched[agent] = True
+        return arrays
 
     def repulsion_at(
         self, i: int, q: Array

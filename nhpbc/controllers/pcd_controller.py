@@ -188,6 +188,10 @@ def gyroscopic_interconnection(
         sigma = min(1.0, repulsion.compute_value(state.q) / reference)
         return base + (gain * sigma) * E
 
+    # What a batched evaluation of the same law needs (nhpbc.simulation.batch).
+    interconnection.gain = gain  # type: ignore[attr-defined]
+    interconnection.reference = reference  # type: ignore[attr-defined]
+    interconnection.base = base  # type: ignore[attr-defined]
     return interconnection
 
 

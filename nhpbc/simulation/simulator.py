@@ -28,6 +28,7 @@ from ..checks import as_vector, check_positive
 from ..controllers.controller import Controller
 from ..exceptions import ConfigurationError
 from ..models.model import ConstrainedModel
+from .groups import MAX_INSTANT_TRANSITIONS, AgentGroup, PerAgentGroup
 from .result import AgentLog, AvoidanceLog, SimulationResult, SwitchEvent, TeamLog
 
 Array = npt.NDArray[np.float64]
@@ -35,7 +36,24 @@ ProgressCallback = Callable[[float], None]
 
 #: Largest number of mode changes accepted at one instant (guards that keep
 #: firing after a transition are a controller bug, not a result).
-_MAX_INSTANT_TRANSITIONS = 8
+_MAX_INSTANT_TRANSITIONS = MAX_INSTANT_TRANSITIONS
+
+#: Smallest group that ``batch: auto`` steps as one (below it, teams keep
+#: the per-agent path and its results bit for bit).
+BATCH_THRESHOLD = 16
+
+#: Teams larger than this log at :data:`LARGE_TEAM_LOG_RATE` unless told otherwise.
+LARGE_TEAM = 100
+LARGE_TEAM_LOG_RATE = 30.0
+
+
+def log_rate_of(options: SimulationOptions, agents: int) -> float:
+    """The log rate a run uses (see :class:`SimulationOptions`) [Hz]."""
+    if options.log_rate is not None:
+        return options.log_rate
+    if agents > LARGE_TEAM:
+        return LARGE_TEAM_LOG_RATE
+    return options.control_rate if options.control_rate is not None else 100.0
 
 
 @dataclass
@@ -69,11 +87,20 @@ class SimulationOptions:
         duration: simulated time [s].
         control_rate: None for the continuous closed loop, else the sample
             rate of the ZOH controller [Hz].
-        log_rate: rate of the logged samples [Hz].
+        log_rate: rate of the logged samples [Hz]; None: the control rate
+            (100 Hz in continuous mode), or :data:`LARGE_TEAM_LOG_RATE` for
+            teams of more than :data:`LARGE_TEAM` agents. In sampled mode
+            samples are logged every k-th control period, k the nearest
+            whole number to control_rate / log_rate.
         rtol: relative tolerance of the continuous integrator.
         atol: absolute tolerance of the continuous integrator.
         method: solve_ivp method of the continuous integrator.
         substeps: RK4 steps per sample period in sampled mode.
+        batch: sampled mode: ``"auto"`` steps groups of at least
+            :data:`BATCH_THRESHOLD` agents of one batchable model and law
+            together (:mod:`nhpbc.simulation.batch`), ``"always"`` any such
+            group of two or more, ``"never"`` every agent alone. Batching
+            changes results at round-off only (a test checks it).
         max_position: a coordinate beyond this magnitude counts as diverged.
         max_velocity: a reduced velocity beyond this magnitude counts as
             diverged (it also keeps a blowing-up run from grinding the
@@ -82,17 +109,23 @@ class SimulationOptions:
 
     duration: float
     control_rate: float | None = None
-    log_rate: float = 100.0
+    log_rate: float | None = None
     rtol: float = 1e-9
     atol: float = 1e-11
     method: str = "DOP853"
     substeps: int = 1
+    batch: str = "auto"
     max_position: float = 1e6
     max_velocity: float = 1e3
 
     def __post_init__(self) -> None:
         check_positive(self.duration, "duration")
-        check_positive(self.log_rate, "log_rate")
+        if self.log_rate is not None:
+            check_positive(self.log_rate, "log_rate")
+        if self.batch not in ("auto", "always", "never"):
+            raise ConfigurationError(
+                "integrator.batch", f"unknown value '{self.batch}'", "use auto, always or never"
+            )
         if self.control_rate is not None:
             check_positive(self.control_rate, "control_rate")
         if self.substeps < 1:
@@ -115,10 +148,15 @@ class _Team:
     """Packs the agents' states into one vector and evaluates the closed loop."""
 
     def __init__(
-        self, agents: Sequence[Agent], options: SimulationOptions, avoidance: Any = None
+        self,
+        agents: Sequence[Agent],
+        options: SimulationOptions,
+        avoidance: Any = None,
+        graph: Any = None,
     ) -> None:
         self.agents = list(agents)
         self.avoidance = avoidance
+        self.graph = graph
         # Closest approach per pair seen at true trajectory points: (distance, t).
         self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
         self._sensed_key: bytes | None = None
@@ -148,6 +186,136 @@ class _Team:
                     "graph",
                     f"{self.agents[i].name}'s neighbours {sorted(missing)} are not in the run",
                 )
+
+    @property
+    def dim(self) -> int:
+        """ℓ, the size of the team's cooperative variables (0 without a team)."""
+        if self.graph is not None:
+            return int(self.graph.dim)
+        for i in sorted(self.cooperative):
+            agent = self.agents[i]
+            return int(agent.controller.compute_cooperative_variable(agent.q0).size)  # type: ignore[attr-defined]
+        return 0
+
+    # -- groups (sampled mode) -------------------------------------------------
+
+    def build_groups(self, batch: str = "auto") -> list[AgentGroup]:
+        """The agents in groups: batched where allowed (``batch``), else one per agent.
+
+        Groups are ordered by their first member; every agent is in exactly one.
+        """
+        from .batch import WheeledTeamGroup
+
+        offsets = [sq.start for sq, _ in self.slices]
+        kinds: dict[tuple[Any, ...], list[int]] = {}
+        if batch != "never":
+            for i, agent in enumerate(self.agents):
+                if WheeledTeamGroup.accepts(agent) and i in self.cooperative:
+                    key = (WheeledTeamGroup, _batch_signature(agent))
+                    kinds.setdefault(key, []).append(i)
+        smallest = 2 if batch == "always" else BATCH_THRESHOLD
+        grouped: dict[int, AgentGroup] = {}
+        batched: set[int] = set()
+        for (kind, _), members in kinds.items():
+            if len(members) < smallest:
+                continue
+            group = kind(
+                [self.agents[i] for i in members],
+                members,
+                [offsets[i] for i in members],
+                self.index,
+                self.dim,
+            )
+            if self.avoidance is not None:
+                group.attach_avoidance(self.avoidance)
+            grouped[members[0]] = group
+            batched.update(members)
+        groups: list[AgentGroup] = []
+        for i, agent in enumerate(self.agents):
+            if i in grouped:
+                groups.append(grouped[i])
+            elif i not in batched:
+                groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
+        self.batched = batched
+        return groups
+
+    def first_diverged(self, groups: list[AgentGroup], states: list[Any]) -> int | None:
+        """Team index of the first agent whose state is non-finite or out of bounds."""
+        worst: int | None = None
+        for group, state in zip(groups, states, strict=True):
+            q = group.positions(state)
+            _, nu = group.velocities(state)
+            bad = ~(
+                np.all(np.isfinite(q), axis=1)
+                & np.all(np.isfinite(nu), axis=1)
+                & (np.max(np.abs(q), axis=1) <= self.max_position)
+                & (np.max(np.abs(nu), axis=1, initial=0.0) <= self.max_velocity)
+            )
+            if np.any(bad):
+                first = int(group.members[np.flatnonzero(bad)[0]])
+                worst = first if worst is None else min(worst, first)
+        return worst
+
+    def cooperative_array(self, groups: list[AgentGroup], states: list[Any]) -> Array | None:
+        """Every agent's z [N, ℓ] (NaN rows for agents without one); None without a team."""
+        if not self.cooperative:
+            return None
+        z = np.full((len(self.agents), self.dim), np.nan)
+        for group, state in zip(groups, states, strict=True):
+            if group.cooperative:
+                z[group.members] = group.cooperative_variables(state)
+        return z
+
+    def sense_groups(
+        self, groups: list[AgentGroup], states: list[Any], t: float, margin: float
+    ) -> None:
+        """Sense distances at the groups' states (a true trajectory point at ``t``)."""
+        if self.avoidance is None:
+            return
+        qs: list[Any] = [None] * len(self.agents)
+        qdots: list[Any] = [None] * len(self.agents)
+        for group, state in zip(groups, states, strict=True):
+            q = group.positions(state)
+            qdot, _ = group.velocities(state)
+            for j, i in enumerate(group.members.tolist()):
+                qs[i] = q[j]
+                qdots[i] = qdot[j]
+        self.avoidance.update(qs, qdots, margin, skip=self.batched)
+        for c in self.avoidance.contacts:
+            best = self.pair_minimum.get((c.a, c.b))
+            if best is None or c.distance < best[0]:
+                self.pair_minimum[(c.a, c.b)] = (c.distance, t)
+
+    def derivative(self, groups: list[AgentGroup], states: list[Any], taus: list[Array]) -> Array:
+        """Team ẋ from the groups' states under the held inputs."""
+        self.evaluations += 1
+        dx = np.empty(self.size)
+        for group, state, tau in zip(groups, states, taus, strict=True):
+            qdot, p_t_dot = group.dynamics(state, tau)
+            group.write(dx, qdot, p_t_dot)
+        return dx
+
+    def rk4(
+        self,
+        groups: list[AgentGroup],
+        x: Array,
+        states: list[Any],
+        taus: list[Array],
+        h: float,
+        substeps: int,
+    ) -> Array:
+        """Classical Runge–Kutta over one sample period with τ held."""
+
+        def at(xx: Array) -> list[Any]:
+            return [group.evaluate(xx) for group in groups]
+
+        for substep in range(substeps):
+            k1 = self.derivative(groups, states if substep == 0 else at(x), taus)
+            k2 = self.derivative(groups, at(x + 0.5 * h * k1), taus)
+            k3 = self.derivative(groups, at(x + 0.5 * h * k2), taus)
+            k4 = self.derivative(groups, at(x + h * k3), taus)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return x
 
     def initial_state(self) -> Array:
         x = np.zeros(self.size)
@@ -308,6 +476,13 @@ class _Team:
         )
 
 
+def _batch_signature(agent: Agent) -> tuple[Any, ...]:
+    """What agents must share to be batched together: model class, actuation, damping kind."""
+    model, law = agent.model, agent.controller.law  # type: ignore[attr-defined]
+    actuation = getattr(model, "actuation", "differential")
+    return (type(model), actuation, law.B is None)
+
+
 def simulate(
     agents: Sequence[Agent],
     options: SimulationOptions,
@@ -340,13 +515,13 @@ def simulate(
         raise ConfigurationError("agents", "agent names must be unique")
     if avoidance is not None and list(avoidance.names) != names:
         raise ConfigurationError("avoidance", "the avoidance layer's agents differ from the run's")
-    team = _Team(agents, options, avoidance)
+    team = _Team(agents, options, avoidance, graph)
     start = time.perf_counter()
     if options.control_rate is None:
         samples, failure, failed_at, events = _run_continuous(team, options, progress)
+        result = _assemble(team, samples, events, graph)
     else:
-        samples, failure, failed_at, events = _run_sampled(team, options, progress)
-    result = _assemble(team, samples, events, graph)
+        result, failure, failed_at = _run_sampled(team, options, progress)
     result.wall_time = time.perf_counter() - start
     result.failure = failure
     result.failed_at = failed_at
@@ -355,9 +530,9 @@ def simulate(
     return result
 
 
-def _log_grid(options: SimulationOptions) -> Array:
-    count = int(np.floor(options.duration * options.log_rate + 1e-9)) + 1
-    grid = np.arange(count) / options.log_rate
+def _log_grid(options: SimulationOptions, rate: float) -> Array:
+    count = int(np.floor(options.duration * rate + 1e-9)) + 1
+    grid = np.arange(count) / rate
     grid = grid[grid <= options.duration]  # 1/log_rate may round above the duration
     if grid[-1] < options.duration - 1e-12 * max(1.0, options.duration):
         grid = np.append(grid, options.duration)
@@ -371,7 +546,7 @@ _Sample = tuple[float, Array, list[Any], list[int]]
 def _run_continuous(
     team: _Team, options: SimulationOptions, progress: ProgressCallback | None
 ) -> tuple[list[_Sample], str | None, float | None, list[SwitchEvent]]:
-    grid = _log_grid(options)
+    grid = _log_grid(options, log_rate_of(options, len(team.agents)))
     x = team.initial_state()
     t = 0.0
     events: list[SwitchEvent] = []
@@ -504,7 +679,8 @@ def _run_continuous(
 
 def _run_sampled(
     team: _Team, options: SimulationOptions, progress: ProgressCallback | None
-) -> tuple[list[_Sample], str | None, float | None, list[SwitchEvent]]:
+) -> tuple[SimulationResult, str | None, float | None]:
+    """The ZOH loop over the team's groups; logs are written as the run goes."""
     assert options.control_rate is not None
     period = 1.0 / options.control_rate
     steps = int(round(options.duration * options.control_rate))
@@ -512,53 +688,241 @@ def _run_sampled(
         raise ConfigurationError(
             "control_rate", "duration must be a whole number of control periods"
         )
-    log_every = max(1, int(round(options.control_rate / options.log_rate)))
+    rate = log_rate_of(options, len(team.agents))
+    log_every = max(1, int(round(options.control_rate / rate)))
+    rows = len(range(0, steps + 1, log_every)) + (1 if steps % log_every else 0)
     h = period / options.substeps
+    groups = team.build_groups(options.batch)
+    recorder = _Recorder(team, groups, rows)
     x = team.initial_state()
     events: list[SwitchEvent] = []
-    samples: list[_Sample] = []
-    segments = [0] * len(team.agents)
-    team.modes = [
-        agent.controller.initial_mode(0.0, team.reduce(i, x)) for i, agent in enumerate(team.agents)
-    ]
+    states = [group.evaluate(x) for group in groups]
+    modes = [group.initial_modes(0.0, state) for group, state in zip(groups, states, strict=True)]
+    segments = [np.zeros(len(group), dtype=np.int64) for group in groups]
     failure: str | None = None
     failed_at: float | None = None
+    margin = team.avoidance.report_distance if team.avoidance is not None else 0.0
     for step in range(steps + 1):
         t = step * period
-        # One reduced state per agent and sample, shared by the divergence
-        # check, the guards, the law and the first Runge-Kutta stage.
-        states = [team.reduce(i, x) for i in range(len(team.agents))]
-        try:
-            for i, state in enumerate(states):
-                team.check(t, i, state)
-        except _Diverged as error:
-            failure, failed_at = str(error), error.t
+        if step:
+            # One reduced state per group and sample, shared by the divergence
+            # check, the guards, the law and the first Runge-Kutta stage.
+            states = [group.evaluate(x) for group in groups]
+        bad = team.first_diverged(groups, states)
+        if bad is not None:
+            failure, failed_at = f"{team.agents[bad].name}: state became non-finite or unbounded", t
             break
-        before = list(team.modes)
-        team.settle_modes(t, x, events, states)
-        for i, mode in enumerate(team.modes):
-            if mode is not before[i]:
-                segments[i] += 1
-        if step % log_every == 0 or step == steps:
-            samples.append((t, x.copy(), list(team.modes), list(segments)))
+        z = team.cooperative_array(groups, states)
+        for g, (group, state) in enumerate(zip(groups, states, strict=True)):
+            for j, guard, before, after in group.settle(t, state, modes[g], z):
+                segments[g][j] += 1
+                events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
+        logged = step % log_every == 0 or step == steps
+        team.sense_groups(groups, states, t, margin if logged else 0.0)
+        taus = [
+            group.inputs(state, modes[g], z, t)
+            for g, (group, state) in enumerate(zip(groups, states, strict=True))
+        ]
+        if logged:
+            recorder.record(t, states, taus, modes, segments, z)
         if step == steps:
             break
-        taus = team.inputs(states, t=t)
-        for substep in range(options.substeps):
-            if substep == 0:
-                team.evaluations += 1
-                k1 = team.plant_rhs_from(states, taus)
-            else:
-                k1 = team.plant_rhs(x, taus)
-            k2 = team.plant_rhs(x + 0.5 * h * k1, taus)
-            k3 = team.plant_rhs(x + 0.5 * h * k2, taus)
-            k4 = team.plant_rhs(x + h * k3, taus)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        x = team.rk4(groups, x, states, taus, h, options.substeps)
         if progress is not None and step % 500 == 0:
             progress(t)
     if progress is not None:
-        progress(samples[-1][0] if samples else 0.0)
-    return samples, failure, failed_at, events
+        progress(recorder.last_time)
+    result = recorder.result(events)
+    return result, failure, failed_at
+
+
+class _Recorder:
+    """Preallocated logs of a sampled run, one block of arrays per group."""
+
+    def __init__(self, team: _Team, groups: list[AgentGroup], rows: int) -> None:
+        self.team = team
+        self.groups = groups
+        self.rows = rows
+        self.row = 0
+        self.t = np.empty(rows)
+        self.blocks = []
+        dim = team.dim
+        for group in groups:
+            count = len(group)
+            self.blocks.append(
+                {
+                    "q": np.empty((rows, count, group.n)),
+                    "nu": np.empty((rows, count, group.r)),
+                    "p_t": np.empty((rows, count, group.r)),
+                    "p": np.empty((rows, count, group.n)),
+                    "tau": np.empty((rows, count, group.m)),
+                    "H_d": np.empty((rows, count)),
+                    "V_d": np.empty((rows, count)),
+                    "branch": np.empty((rows, count), dtype=np.int64),
+                    "segment": np.empty((rows, count), dtype=np.int64),
+                    "residual": np.empty((rows, count)),
+                    "matching": np.empty((rows, count)),
+                    "z": np.empty((rows, count, dim)) if group.cooperative and dim else None,
+                }
+            )
+        graph = team.graph
+        self.edges = None
+        if graph is not None:
+            index = team.index
+            self.edges = (
+                np.array([index[e.tail] for e in graph.edges], dtype=np.int64),
+                np.array([index[e.head] for e in graph.edges], dtype=np.int64),
+                np.array([e.weight for e in graph.edges]).reshape(-1, dim, dim),
+                np.array([e.offset for e in graph.edges]).reshape(-1, dim),
+                np.array([index[ld.agent] for ld in graph.leaders], dtype=np.int64),
+                np.array([ld.gain for ld in graph.leaders]).reshape(-1, dim, dim),
+                np.array([ld.target for ld in graph.leaders]).reshape(-1, dim),
+            )
+            self.coupling = np.full(rows, np.nan)
+            self.edge_errors = np.empty((rows, len(graph.edges)))
+        self.min_distance = np.full(rows, np.inf)
+        self.pair_logs: dict[tuple[int, int], Array] = {}
+
+    @property
+    def last_time(self) -> float:
+        """Time of the last logged sample [s]."""
+        return float(self.t[self.row - 1]) if self.row else 0.0
+
+    def record(
+        self,
+        t: float,
+        states: list[Any],
+        taus: list[Array],
+        modes: list[Any],
+        segments: list[npt.NDArray[np.int64]],
+        z: Array | None,
+    ) -> None:
+        """Write one log sample (τ as applied; energies after the law at this state)."""
+        row = self.row
+        self.t[row] = t
+        for group, block, state, tau, mode, segment in zip(
+            self.groups, self.blocks, states, taus, modes, segments, strict=True
+        ):
+            block["q"][row] = group.positions(state)
+            qdot, nu = group.velocities(state)
+            block["nu"][row] = nu
+            block["p_t"][row] = group.reduced_momenta(state)
+            block["p"][row] = group.momenta(state)
+            block["tau"][row] = tau
+            H_d, V_d = group.energies(state, mode)
+            block["H_d"][row] = H_d
+            block["V_d"][row] = V_d
+            block["branch"][row] = group.branch_codes(mode)
+            block["segment"][row] = segment
+            block["residual"][row] = group.residuals(state)
+            block["matching"][row] = group.matching(state, mode)
+            if block["z"] is not None:
+                assert z is not None
+                block["z"][row] = z[group.members]
+        if self.edges is not None and z is not None:
+            tails, heads, W, offsets, leaders, gains, targets = self.edges
+            e = z[heads] - z[tails] - offsets
+            value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+            if leaders.size:
+                el = z[leaders] - targets
+                value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
+            self.coupling[row] = value
+            self.edge_errors[row] = np.linalg.norm(e, axis=1)
+        avoidance = self.team.avoidance
+        if avoidance is not None:
+            for c in avoidance.contacts:
+                log = self.pair_logs.get((c.a, c.b))
+                if log is None:
+                    log = self.pair_logs[(c.a, c.b)] = np.full(self.rows, np.nan)
+                log[row] = c.distance
+                if c.distance < self.min_distance[row]:
+                    self.min_distance[row] = c.distance
+        self.row += 1
+
+    def result(self, events: list[SwitchEvent]) -> SimulationResult:
+        """The logs up to the last sample written."""
+        rows = self.row
+        team = self.team
+        logs: dict[str, AgentLog] = {}
+        for group, block in zip(self.groups, self.blocks, strict=True):
+            for j, agent in enumerate(group.agents):
+                logs[agent.name] = AgentLog(
+                    block["q"][:rows, j],
+                    block["nu"][:rows, j],
+                    block["p_t"][:rows, j],
+                    block["p"][:rows, j],
+                    block["tau"][:rows, j],
+                    block["H_d"][:rows, j],
+                    block["V_d"][:rows, j],
+                    block["branch"][:rows, j],
+                    block["segment"][:rows, j],
+                    block["residual"][:rows, j],
+                    block["matching"][:rows, j],
+                    None if block["z"] is None else block["z"][:rows, j],
+                )
+        logs = {agent.name: logs[agent.name] for agent in team.agents}  # team order
+        team_log = None
+        graph = team.graph
+        if graph is not None:
+            coupling = self.coupling[:rows]
+            team_log = _team_log(
+                team,
+                logs,
+                coupling,
+                {edge.key: self.edge_errors[:rows, k] for k, edge in enumerate(graph.edges)},
+            )
+        avoidance_log = None
+        if team.avoidance is not None:
+            avoidance_log = _avoidance_log(
+                team, self.min_distance[:rows], {k: v[:rows] for k, v in self.pair_logs.items()}
+            )
+        return SimulationResult(
+            t=self.t[:rows].copy(),
+            agents=logs,
+            events=events,
+            team=team_log,
+            avoidance=avoidance_log,
+        )
+
+
+def _team_log(
+    team: _Team, logs: dict[str, AgentLog], coupling: Array, edge_logs: dict[str, Array]
+) -> TeamLog:
+    graph = team.graph
+    members = [a.name for i, a in enumerate(team.agents) if i in team.cooperative]
+    hamiltonians = np.sum([logs[name].H_d for name in members], axis=0)
+    # A mode change of any member starts a new team segment (H_d may jump there).
+    team_segment = np.asarray(
+        np.sum([logs[name].segment for name in members], axis=0), dtype=np.int64
+    )
+    leader_logs = {
+        leader.agent: np.linalg.norm(logs[leader.agent].z - leader.target, axis=1)  # type: ignore[operator]
+        for leader in graph.leaders
+    }
+    return TeamLog(
+        coupling=coupling,
+        lyapunov=hamiltonians + coupling,
+        edge_errors=edge_logs,
+        segment=team_segment,
+        leader_errors=leader_logs,
+    )
+
+
+def _avoidance_log(
+    team: _Team, min_distance: Array, pair_logs: dict[tuple[int, int], Array]
+) -> AvoidanceLog:
+    avoidance = team.avoidance
+    names = [agent.name for agent in team.agents]
+    return AvoidanceLog(
+        min_distance=min_distance,
+        pair_distances={f"{names[a]}--{names[b]}": d for (a, b), d in pair_logs.items()},
+        pair_minimum={
+            (names[a], names[b]): value for (a, b), value in sorted(team.pair_minimum.items())
+        },
+        final_sources={name: avoidance.active_sources(i) for i, name in enumerate(names)},
+        safety_margin=avoidance.safety_margin,
+        reacting=[name for name, r in zip(names, avoidance.repulsions, strict=True) if r],
+    )
 
 
 def _assemble(
@@ -658,34 +1022,8 @@ def _assemble(
     }
     team_log = None
     if graph is not None:
-        members = [a.name for i, a in enumerate(team.agents) if i in team.cooperative]
-        hamiltonians = np.sum([logs[name].H_d for name in members], axis=0)
-        # A mode change of any member starts a new team segment (H_d may jump there).
-        team_segment = np.asarray(
-            np.sum([logs[name].segment for name in members], axis=0), dtype=np.int64
-        )
-        leader_logs = {
-            leader.agent: np.linalg.norm(logs[leader.agent].z - leader.target, axis=1)  # type: ignore[operator]
-            for leader in graph.leaders
-        }
-        team_log = TeamLog(
-            coupling=coupling,
-            lyapunov=hamiltonians + coupling,
-            edge_errors=edge_logs,
-            segment=team_segment,
-            leader_errors=leader_logs,
-        )
+        team_log = _team_log(team, logs, coupling, edge_logs)
     avoidance_log = None
     if avoidance is not None:
-        names = [agent.name for agent in team.agents]
-        avoidance_log = AvoidanceLog(
-            min_distance=min_distance,
-            pair_distances={f"{names[a]}--{names[b]}": d for (a, b), d in pair_logs.items()},
-            pair_minimum={
-                (names[a], names[b]): value for (a, b), value in sorted(team.pair_minimum.items())
-            },
-            final_sources={name: avoidance.active_sources(i) for i, name in enumerate(names)},
-            safety_margin=avoidance.safety_margin,
-            reacting=[name for name, r in zip(names, avoidance.repulsions, strict=True) if r],
-        )
+        avoidance_log = _avoidance_log(team, min_distance, pair_logs)
     return SimulationResult(t=t, agents=logs, events=events, team=team_log, avoidance=avoidance_log)
