@@ -31,26 +31,45 @@ from nhpbc.simulation import simulate  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 DDR = str(ROOT / "urdf" / "diff_drive" / "diff_drive.urdf")
 ARM = str(ROOT / "urdf" / "arm3" / "arm3.urdf")
+ARM_Q0 = (0.0, 0.3, -0.6)
+
+
+def _arm_tip() -> np.ndarray:
+    """The arm3 end effector at ARM_Q0 relative to its base (the formation's offsets)."""
+    from nhpbc.models import PinocchioModel
+    from nhpbc.robots import load_robot
+
+    model = PinocchioModel(load_robot(ARM))
+    return model.frame_position(np.array(ARM_Q0), model.frame_id("ee_link"))
+
+
+ARM_TIP = _arm_tip()
 
 
 def _ring(kind: str, n: int, duration: float) -> dict:
+    """A ring team of N agents in formation on a circle, the formation moved by its leader.
+
+    Agents stand on a circle about 1.2 m apart; every edge asks for the
+    offset they start with, so the team keeps its shape, and the leader
+    (agent 0) pulls its cooperative point 0.5 m along x and 0.3 m along y:
+    the whole ring follows through the network. Wheeled robots start with
+    random headings (they must turn before they can follow) and avoid each
+    other with APF; arms start in one posture and move their end effectors.
+    """
     rng = np.random.default_rng(0)
     radius = max(3.0, 1.2 * n / (2 * np.pi))  # about 1.2 m between neighbours
     agents = []
+    points = []
     for i in range(n):
         angle = 2 * np.pi * i / n
+        base = np.array([radius * np.cos(angle), radius * np.sin(angle)])
         if kind == "ddr":
+            points.append(base)
             agents.append(
                 {
                     "name": f"r{i}",
                     "model": {"type": "urdf_wheeled", "urdf": DDR},
-                    "initial": {
-                        "q": [
-                            radius * np.cos(angle),
-                            radius * np.sin(angle),
-                            float(rng.uniform(-3, 3)),
-                        ]
-                    },
+                    "initial": {"q": [float(base[0]), float(base[1]), float(rng.uniform(-3, 3))]},
                     "controller": {
                         "type": "pcd_ida_pbc",
                         "Q_r": 0.2,
@@ -60,6 +79,7 @@ def _ring(kind: str, n: int, duration: float) -> dict:
                 }
             )
         else:
+            points.append(np.array([base[0], base[1], 0.0]) + ARM_TIP)
             agents.append(
                 {
                     "name": f"a{i}",
@@ -67,46 +87,36 @@ def _ring(kind: str, n: int, duration: float) -> dict:
                         "type": "urdf",
                         "urdf": ARM,
                         "armature": [0.1, 0.0, 0.0],
-                        "world": {
-                            "position": [radius * np.cos(angle), radius * np.sin(angle), 0.0]
-                        },
+                        "world": {"position": [float(base[0]), float(base[1]), 0.0]},
                     },
-                    "initial": {"q": [0.0, 0.3, -0.6]},
+                    "initial": {"q": list(ARM_Q0)},
                     "controller": {"type": "ida_pbc", "K_v": [12.0, 12.0, 6.0]},
                     "cooperative": {"frame": "ee_link"},
                 }
             )
     names = [a["name"] for a in agents]
+    shift = np.array([0.5, 0.3] if kind == "ddr" else [0.05, 0.05, -0.05])
+    graph: dict = {
+        "leaders": [{"agent": names[0], "gain": 1.0, "target": (points[0] + shift).tolist()}]
+    }
+    if n >= 2:
+        pairs = [(i, (i + 1) % n) for i in range(n)] if n >= 3 else [(0, 1)]
+        graph["edges"] = [
+            {
+                "tail": names[i],
+                "head": names[j],
+                "weight": 1.0,
+                "offset": (points[j] - points[i]).tolist(),
+            }
+            for i, j in pairs
+        ]
     data: dict = {
         "name": f"{kind}_ring_{n}",
         "duration": duration,
         "control_rate": 100,
-        "log_rate": 10,
         "agents": agents,
+        "graph": graph,
     }
-    if n >= 2:
-        data["graph"] = {
-            "topologies": [{"kind": "ring", "agents": names, "weight": 1.0, "offset": 0.0}]
-            if n >= 3
-            else [{"kind": "line", "agents": names, "weight": 1.0, "offset": 0.0}],
-            "leaders": [
-                {
-                    "agent": names[0],
-                    "gain": 1.0,
-                    "target": [0.0, 0.0] if kind == "ddr" else [0.0, 0.0, 1.2],
-                }
-            ],
-        }
-    else:
-        data["graph"] = {
-            "leaders": [
-                {
-                    "agent": names[0],
-                    "gain": 1.0,
-                    "target": [0.0, 0.0] if kind == "ddr" else [0.3, 0.3, 1.2],
-                }
-            ]
-        }
     if kind == "ddr":
         data["avoidance"] = {
             "gain": 0.2,

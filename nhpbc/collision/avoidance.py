@@ -28,19 +28,24 @@ contact is the goal) are never sensed.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 
 from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
 from .broadphase import candidate_pairs
-from .distance import DistanceBackend, DistanceResult
-from .geometry import AgentGeometry, PlanarBodyGeometry, bounding_spheres
+from .distance import DistanceBackend
+from .geometry import AgentGeometry, PlanarBodyGeometry
 
 Array = npt.NDArray[np.float64]
+
+#: Teams larger than this log distances only within the fields' reach by default.
+LARGE_TEAM = 100
 
 
 @dataclass(frozen=True)
@@ -133,7 +138,7 @@ def _field_terms(
     rho: Array,
     speed: Array,
 ) -> tuple[Array, Array, Array, Array, Array, Array]:
-    """:meth:`RepulsivePotential.compute_terms` for many (agent, ρ, v) at once, operation for operation."""
+    """:meth:`RepulsivePotential.compute_terms` for many (agent, ρ, v), operation for operation."""
     rho_0 = par.influence[agent]
     rho_s = par.saturation[agent]
     if par.any_velocity_dependent:
@@ -188,7 +193,7 @@ class Avoidance:
                 None for an agent that does not react (an obstacle).
             report_distance: how much farther than the influence distance the
                 logs measure distances [m]; default the largest influence
-                distance.
+                distance, or 0 for teams of more than :data:`LARGE_TEAM` agents.
         """
         if not (len(names) == len(geometries) == len(fields)):
             raise ValueError("names, geometries and fields must have the same length")
@@ -204,12 +209,20 @@ class Avoidance:
         self._decelerations = np.array(
             [np.inf if f.max_deceleration is None else f.max_deceleration for f in self.fields]
         )
-        self.report_distance = (
-            float(np.max(self._base_influence)) if report_distance is None else report_distance
-        )
+        if report_distance is None:
+            # Large teams: every pair within twice the reach is thousands of
+            # narrow-phase queries per log sample, more than the control costs.
+            report_distance = (
+                float(np.max(self._base_influence)) if len(self.names) <= LARGE_TEAM else 0.0
+            )
+        self.report_distance = float(report_distance)
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
         self._width = max(g.n for g in self.geometries)
+        planar = [i for i, g in enumerate(self.geometries) if isinstance(g, PlanarBodyGeometry)]
+        self._pool = _PlanarPool(self.geometries, planar) if len(planar) >= 2 else None
+        pooled = set(planar) if self._pool is not None else set()
+        self._others = [i for i in range(len(self.geometries)) if i not in pooled]
         self._parameters = _FieldParameters(self.fields)
         self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
 
@@ -227,64 +240,114 @@ class Avoidance:
 
         A positive ``margin`` senses farther than any field reaches, for the
         logs (the repulsion still only counts pairs within influence).
+        Wheeled bases (:class:`PlanarBodyGeometry`) are placed, bounded and
+        filtered piece by piece with arrays over all of them; only the piece
+        pairs that survive reach the distance backend.
         """
         for geometry, q in zip(self.geometries, qs, strict=True):
             geometry.update(q)
-        centers, radii = bounding_spheres(self.geometries)
+        pool = self._pool
+        if pool is not None:
+            pool.place(qs, qdots)
+        centers, radii = self._bounding_spheres()
         if qdots is None or not np.any(np.isfinite(self._decelerations)):
             speeds = np.zeros(len(qs))  # static fields: the cutoff does not depend on speed
         else:
-            speeds = np.array(
-                [
-                    _speed_bound(g, q, qd)
-                    for g, q, qd in zip(self.geometries, qs, qdots, strict=True)
-                ]
-            )
+            speeds = np.empty(len(qs))
+            for i in self._others:
+                speeds[i] = _speed_bound(self.geometries[i], qs[i], qdots[i])
+            if pool is not None:
+                speeds[pool.indices] = pool.speed_bounds()
         influence = self._influence_bounds(speeds) + margin
         pairs = candidate_pairs(centers, radii, influence)
+        if len(pairs) == 0:
+            self.contacts = []
+            return self.contacts
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        cutoffs = np.maximum(influence[pairs[:, 0]], influence[pairs[:, 1]])
+        gaps: dict[int, Array] = {}
+        skip = np.zeros(len(pairs), dtype=bool)
+        if pool is not None:
+            rows_a, rows_b = pool.row[pairs[:, 0]], pool.row[pairs[:, 1]]
+            both = np.flatnonzero((rows_a >= 0) & (rows_b >= 0))
+            if both.size:
+                piece_gaps = pool.gaps(rows_a[both], rows_b[both])
+                near = np.any(piece_gaps <= cutoffs[both, None, None], axis=(1, 2))
+                skip[both[~near]] = True
+                for m in np.flatnonzero(near):
+                    gaps[int(both[m])] = piece_gaps[m]
         contacts = []
-        for a, b in pairs:
-            a, b = int(a), int(b)
+        for m in np.flatnonzero(~skip):
+            a, b = int(pairs[m, 0]), int(pairs[m, 1])
             if (a, b) in self.excluded:
                 continue
-            cutoff = float(max(influence[a], influence[b]))
-            contact = self._closest(a, b, cutoff, qdots)
+            piece_gaps = gaps.get(int(m))
+            poses = None
+            if piece_gaps is not None:
+                assert pool is not None
+                poses = (pool.poses(int(pool.row[a])), pool.poses(int(pool.row[b])))
+            contact = self._closest(a, b, float(cutoffs[m]), qdots, piece_gaps, poses)
             if contact is not None:
                 contacts.append(contact)
         self.contacts = contacts
         return contacts
 
+    def _bounding_spheres(self) -> tuple[Array, Array]:
+        """Every agent's bounding sphere (after the geometries are placed)."""
+        count = len(self.geometries)
+        centers = np.empty((count, 3))
+        radii = np.empty(count)
+        for i in self._others:
+            centers[i], radii[i] = self.geometries[i].bounding_sphere()
+        pool = self._pool
+        if pool is not None:
+            centers[pool.indices] = pool.base
+            radii[pool.indices] = pool.radius
+        return centers, radii
+
     def _closest(
-        self, a: int, b: int, cutoff: float, qdots: Sequence[Array] | None
+        self,
+        a: int,
+        b: int,
+        cutoff: float,
+        qdots: Sequence[Array] | None,
+        gaps: Array | None = None,
+        poses: tuple[Callable[[int], Any], Callable[[int], Any]] | None = None,
     ) -> Contact | None:
         ga, gb = self.geometries[a], self.geometries[b]
-        ca, cb = ga.piece_centers(), gb.piece_centers()
-        gaps = (
-            np.linalg.norm(ca[:, None, :] - cb[None, :, :], axis=2)
-            - ga.piece_radii()[:, None]
-            - gb.piece_radii()[None, :]
-        )
+        if gaps is None:
+            ca, cb = ga.piece_centers(), gb.piece_centers()
+            gaps = (
+                np.linalg.norm(ca[:, None, :] - cb[None, :, :], axis=2)
+                - ga.piece_radii()[:, None]
+                - gb.piece_radii()[None, :]
+            )
+        else:
+            gaps = gaps[: len(ga.pieces), : len(gb.pieces)]
         ks, ls = np.nonzero(gaps <= cutoff)
         if ks.size == 0:
             return None
-        best = None
-        best_pieces = (0, 0)
+        candidates = gaps[ks, ls]
         # Nearest bounding spheres first: the true minimum is usually among them.
-        for k, l in sorted(zip(ks.tolist(), ls.tolist(), strict=True), key=lambda kl: gaps[kl]):
-            if best is not None and gaps[k, l] > best.distance:
+        order = np.argsort(candidates, kind="stable")
+        pose_a = ga.piece_pose if poses is None else poses[0]
+        pose_b = gb.piece_pose if poses is None else poses[1]
+        pieces_a, pieces_b = ga.pieces, gb.pieces
+        distance = self.backend.distance
+        best = None
+        best_distance = np.inf
+        best_pieces = (0, 0)
+        for k, l, bound in zip(
+            ks[order].tolist(), ls[order].tolist(), candidates[order].tolist(), strict=True
+        ):
+            if bound > best_distance:
                 continue  # cannot beat the best distance found so far
-            result = self.backend.distance(
-                ga.pieces[k].handle, ga.piece_pose(k), gb.pieces[l].handle, gb.piece_pose(l)
-            )
+            result = distance(pieces_a[k].handle, pose_a(k), pieces_b[l].handle, pose_b(l))
             self.pair_evaluations += 1
-            if best is None or result.distance < best.distance:
-                # Copies: a backend may reuse its result buffers on the next call.
-                best = DistanceResult(
-                    float(result.distance),
-                    np.array(result.point_a, dtype=float),
-                    np.array(result.point_b, dtype=float),
-                    np.array(result.normal, dtype=float),
-                )
+            if best is None or result.distance < best_distance:
+                # The backends return fresh arrays (not buffers they reuse).
+                best = result
+                best_distance = float(result.distance)
                 best_pieces = (k, l)
         assert best is not None
         if best.distance > cutoff:
@@ -295,7 +358,7 @@ class Avoidance:
         # The witness points define the normal of separated shapes (what ρ's
         # gradient needs); the backend's normal only where they coincide.
         offset = np.asarray(best.point_b) - np.asarray(best.point_a)
-        gap = float(np.linalg.norm(offset))
+        gap = math.sqrt(float(offset @ offset))
         n = offset / gap if best.distance > 0.0 and gap > 1e-12 else np.asarray(best.normal)
         gradient_a = -(n @ J_a)
         gradient_b = n @ J_b
@@ -465,6 +528,20 @@ class Avoidance:
         """The provider of agent i's :class:`RepulsionPotential` (see :meth:`repulsion_at`)."""
         return lambda q: self.repulsion_at(i, q)
 
+    def all_active_sources(self) -> list[list[str]]:
+        """:meth:`active_sources` of every agent, from one pass over the contacts."""
+        sources: list[list[str]] = [[] for _ in self.names]
+        if not self.contacts:
+            return sources
+        agent = np.array([[c.a, c.b] for c in self.contacts], dtype=np.int64).ravel()
+        other = np.array([[c.b, c.a] for c in self.contacts], dtype=np.int64).ravel()
+        rho = np.repeat([c.distance for c in self.contacts], 2)
+        speed = np.repeat([c.approach_speed for c in self.contacts], 2)
+        u, du, *_ = _field_terms(self.fields, self._parameters, agent, rho, speed)
+        for k in np.flatnonzero((u != 0.0) | (du != 0.0)):
+            sources[int(agent[k])].append(self.names[int(other[k])])
+        return sources
+
     def active_sources(self, i: int) -> list[str]:
         """Names of the agents whose field agent i felt at the last update."""
         _, _, _, sources = self.compute_repulsion(i, self.contacts)
@@ -476,6 +553,85 @@ class Avoidance:
             f"avoidance: {self.backend.name} distances, {len(self.names)} agents, "
             f"safety margin {self.safety_margin:g} m"
         )
+
+
+class _PlanarPool:
+    """The pieces of every wheeled base, as arrays padded to the most pieces.
+
+    Placement, bounding spheres, speed bounds and the piece-pair gaps of
+    :meth:`Avoidance._closest` for all of them at once, with the same
+    formulas as :class:`PlanarBodyGeometry` (padded pieces have a radius of
+    -10¹² m: their gaps never pass a filter).
+    """
+
+    def __init__(self, geometries: Sequence[AgentGeometry], indices: Sequence[int]) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        planar = [geometries[i] for i in indices]
+        self.row = np.full(len(geometries), -1, dtype=np.int64)
+        self.row[self.indices] = np.arange(len(planar))
+        width = max(len(g.pieces) for g in planar)
+        self.local = np.zeros((len(planar), width, 3))
+        self.piece_radius = np.full((len(planar), width), -1e12)
+        for j, g in enumerate(planar):
+            count = len(g.pieces)
+            self.local[j, :count] = g.local_translations  # type: ignore[attr-defined]
+            self.piece_radius[j, :count] = g.piece_radii()
+        self.radius = np.array([g.radius for g in planar])  # type: ignore[attr-defined]
+        self.local_rotation = np.tile(np.eye(3), (len(planar), width, 1, 1))
+        for j, g in enumerate(planar):
+            self.local_rotation[j, : len(g.pieces)] = g.local_rotations  # type: ignore[attr-defined]
+        self._poses: dict[tuple[int, int], pin.SE3] = {}
+
+    def place(self, qs: Sequence[Array], qdots: Sequence[Array] | None) -> None:
+        """World piece origins [N_p, P, 3] at the bases' q (and their q̇)."""
+        q = np.array([qs[i] for i in self.indices.tolist()])
+        self.q = q
+        self.qdot = None if qdots is None else np.array([qdots[i] for i in self.indices.tolist()])
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        self.base = np.zeros((len(q), 3))
+        self.base[:, :2] = q[:, :2]
+        local = self.local
+        self.centers = np.empty_like(local)
+        # base + R(θ) t, R a rotation about the vertical.
+        self.centers[:, :, 0] = q[:, None, 0] + (
+            c[:, None] * local[:, :, 0] - s[:, None] * local[:, :, 1]
+        )
+        self.centers[:, :, 1] = q[:, None, 1] + (
+            s[:, None] * local[:, :, 0] + c[:, None] * local[:, :, 1]
+        )
+        self.centers[:, :, 2] = local[:, :, 2]
+        self._c, self._s = c, s
+        self._poses = {}
+
+    def pose(self, row: int, k: int) -> pin.SE3:
+        """World placement of piece ``k`` of base ``row`` (as PlanarBodyGeometry.piece_pose)."""
+        pose = self._poses.get((row, k))
+        if pose is None:
+            c, s = float(self._c[row]), float(self._s[row])
+            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            pose = self._poses[(row, k)] = pin.SE3(
+                R @ self.local_rotation[row, k], self.centers[row, k]
+            )
+        return pose
+
+    def poses(self, row: int) -> Callable[[int], pin.SE3]:
+        """Piece placements of base ``row``, as a function of the piece index."""
+        return lambda k: self.pose(row, k)
+
+    def speed_bounds(self) -> Array:
+        """:func:`_speed_bound` of every base [N_p]."""
+        assert self.qdot is not None
+        qd, q, centers = self.qdot, self.q, self.centers
+        vx = qd[:, None, 0] - (centers[:, :, 1] - q[:, None, 1]) * qd[:, None, 2]
+        vy = qd[:, None, 1] + (centers[:, :, 0] - q[:, None, 0]) * qd[:, None, 2]
+        spin = self.piece_radius * np.abs(qd[:, None, 2])
+        return np.maximum(np.max(np.hypot(vx, vy) + spin, axis=1), 0.0)
+
+    def gaps(self, rows_a: npt.NDArray[np.int64], rows_b: npt.NDArray[np.int64]) -> Array:
+        """Bounding-sphere gaps of every piece pair of the base pairs [M, P, P]."""
+        ca, cb = self.centers[rows_a], self.centers[rows_b]
+        distance = np.linalg.norm(ca[:, :, None, :] - cb[:, None, :, :], axis=3)
+        return distance - self.piece_radius[rows_a, :, None] - self.piece_radius[rows_b, None, :]
 
 
 def _speed_bound(geometry: AgentGeometry, q: Array, qdot: Array) -> float:

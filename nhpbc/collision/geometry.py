@@ -246,10 +246,25 @@ class PlanarBodyGeometry(AgentGeometry):
     def update(self, q: Array) -> None:
         """Store the base pose (placements are computed when first asked for)."""
         self._q = np.asarray(q, dtype=float)
-        self._R = self.rotation(float(self._q[2]))
-        self._base = np.array([self._q[0], self._q[1], 0.0])
+        self._pose: tuple[Array, Array] | None = None
         self._centers: Array | None = None
         self._poses: dict[int, pin.SE3] = {}
+
+    @property
+    def _R(self) -> Array:
+        return self._placement()[0]
+
+    @property
+    def _base(self) -> Array:
+        return self._placement()[1]
+
+    def _placement(self) -> tuple[Array, Array]:
+        if self._pose is None:
+            self._pose = (
+                self.rotation(float(self._q[2])),
+                np.array([self._q[0], self._q[1], 0.0]),
+            )
+        return self._pose
 
     def base(self) -> Array:
         """World position of the axle midpoint [3]."""

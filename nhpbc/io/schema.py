@@ -503,9 +503,10 @@ class AvoidanceSpec(_Strict):
     )
     report_distance: float | None = Field(
         None,
-        gt=0,
+        ge=0,
         description="the logs measure distances this far beyond the influence distance [m] "
-        "(default: the influence distance), so the closest approach is known even when no field "
+        "(default: the influence distance; 0 for teams of more than 100 agents, where that "
+        "would cost more than the control), so the closest approach is known even when no field "
         "acted",
     )
     steering_force: float | None = Field(

@@ -26,8 +26,8 @@ What is evaluated where:
   and Cᵀ q̇ (``computeCoriolisMatrix`` at q̇), once per member and state;
 - the law (:meth:`ArmGroup.inputs`, once per control sample) shares g with
   the plant and adds the frame kinematics of z and of task-space potentials
-  (``computeJointJacobians`` once, then ``updateFramePlacement`` and
-  ``getFrameJacobian`` per frame), once per member and state.
+  (``computeFrameJacobian``, which also places the frame), once per member,
+  frame and state.
 
 M itself is never needed. Everything else — M⁻¹ p, Cᵀ q̇, the joint-space
 quadratic potentials (goal and posture terms, as arrays of weights and
@@ -39,7 +39,6 @@ A test checks every quantity against the per-agent path to round-off.
 
 from __future__ import annotations
 
-import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import repeat
@@ -61,7 +60,6 @@ from .groups import AgentGroup, NetworkArrays
 Array = npt.NDArray[np.float64]
 
 _WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
-_TRANSLATION = operator.attrgetter("translation")
 
 
 def _flatten(potential: Potential) -> list[Potential] | None:
@@ -108,6 +106,11 @@ class ArmState:
     frame_J: Array | None = None  #: their Jacobians ∂x/∂q [S, N, 3, n]
     extra: dict[str, Any] = field(default_factory=dict)  #: per-state cache of the law
 
+    @property
+    def p_t(self) -> Array:
+        """The reduced momenta p̃ = p [N, n] (S = I)."""
+        return self.p
+
 
 @dataclass
 class _FrameSlot:
@@ -118,7 +121,7 @@ class _FrameSlot:
     models: list[Any]
     datas: list[Any]
     frames: list[int]
-    translations: list[Array]  #: persistent views of the frames' oMf translations
+    translations: list[Array]  #: views of the frames' oMf translations (Pinocchio updates them)
 
 
 class ArmGroup(AgentGroup):
@@ -202,7 +205,8 @@ class ArmGroup(AgentGroup):
         self._symmetrise: npt.NDArray[np.int64] | None = (
             None if np.all(full) else np.flatnonzero(~full)
         )
-        self.K_v = np.array([law.K_v for law, _ in laws])  # [N, n, n]
+        manipulators = [law for law, _ in laws if law is not None]  # all, accepted above
+        self.K_v = np.array([law.K_v for law in manipulators])  # [N, n, n]
         # Frames each member needs (z's, then the task potentials'), in slots.
         frames: list[list[int]] = [[] for _ in range(count)]
 
@@ -238,13 +242,15 @@ class ArmGroup(AgentGroup):
                 [team.variable.components for team in teams],  # type: ignore[union-attr]
                 dtype=np.int64,
             )
+            common = {tuple(c) for c in self._z_components.tolist()}
+            self._z_common: list[int] | None = list(common.pop()) if len(common) == 1 else None
+            self._z_first_slot = self._all_team and bool(np.all(self._z_slot == 0))
         else:
             self.dim = int(dim) if dim is not None else 0
         # V_s: joint-space quadratic terms [N, Q, n, n] and task-space terms [N, T].
         quadratic: list[list[tuple[Array, Array]]] = [[] for _ in range(count)]
         task: list[list[tuple[int, Array, Array]]] = [[] for _ in range(count)]
-        for i, (law, _) in enumerate(laws):
-            assert law is not None
+        for i, law in enumerate(manipulators):
             for term in _flatten(law.potential) or []:
                 if isinstance(term, QuadraticPotential):
                     weight = np.zeros((n, n))
@@ -254,28 +260,24 @@ class ArmGroup(AgentGroup):
                     quadratic[i].append((weight, target))
                 elif isinstance(term, FramePositionPotential):
                     task[i].append((slot(i, term.frame_id), term.weight, term.target))
-        width = max((len(terms) for terms in quadratic), default=0)
+        width = max((len(t) for t in quadratic), default=0)
         self._quadratic_K = np.zeros((count, width, n, n))
         self._quadratic_target = np.zeros((count, width, n))
-        for i, terms in enumerate(quadratic):
-            for j, (weight, target) in enumerate(terms):
+        for i, quadratic_terms in enumerate(quadratic):
+            for j, (weight, target) in enumerate(quadratic_terms):
                 self._quadratic_K[i, j] = weight
                 self._quadratic_target[i, j] = target
-        width = max((len(terms) for terms in task), default=0)
+        width = max((len(t) for t in task), default=0)
         # Padding: slot 0 with K = 0 (an exact zero: the kinematics are finite).
         self._task_slot = np.zeros((count, width), dtype=np.int64)
         self._task_K = np.zeros((count, width, 3, 3))
         self._task_target = np.zeros((count, width, 3))
-        for i, terms in enumerate(task):
-            for j, (s, weight, target) in enumerate(terms):
-                self._task_slot[i, j] = s
+        for i, task_terms in enumerate(task):
+            for j, (frame_slot, weight, target) in enumerate(task_terms):
+                self._task_slot[i, j] = frame_slot
                 self._task_K[i, j] = weight
                 self._task_target[i, j] = target
-        # Kinematics: members with any frame, and one slot per frame rank.
-        kinematic = np.array([i for i in range(count) if frames[i]], dtype=np.int64)
-        self._kinematic_rows = None if kinematic.size == count else kinematic
-        self._kinematic_models = [self._models[i] for i in kinematic]
-        self._kinematic_datas = [self._datas[i] for i in kinematic]
+        # Kinematics: one slot per frame rank (a member's first frame, second, ...).
         self._slots: list[_FrameSlot] = []
         for s in range(max((len(f) for f in frames), default=0)):
             rows = np.array([i for i in range(count) if len(frames[i]) > s], dtype=np.int64)
@@ -294,6 +296,25 @@ class ArmGroup(AgentGroup):
                 )
             )
         self._rows = np.arange(count)
+        self._live_views = self._check_views()
+
+    def _check_views(self) -> bool:
+        """Whether the views of ``data.oMf[f].translation`` follow Pinocchio's updates.
+
+        They do for Pinocchio's bindings (eigenpy references into Data); a
+        binding that returned copies would make them stale, so it is checked
+        once, and the positions are then read afresh instead.
+        """
+        if not self._slots:
+            return True
+        slot = self._slots[0]
+        model, data, frame = slot.models[0], slot.datas[0], slot.frames[0]
+        view = slot.translations[0]
+        live = True
+        for q in (pin.neutral(model), pin.neutral(model) + 0.3):
+            pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)
+            live = live and np.array_equal(view, data.oMf[frame].translation)
+        return live
 
     # -- Pinocchio, once per member and state -----------------------------------
 
@@ -320,23 +341,28 @@ class ArmGroup(AgentGroup):
             count = len(self)
             frame_x = np.zeros((len(self._slots), count, 3))
             frame_J = np.zeros((len(self._slots), count, 3, self.n))
-            q = state.q if self._kinematic_rows is None else state.q[self._kinematic_rows]
-            # Joint Jacobians and placements once per member, then each frame.
-            list(map(pin.computeJointJacobians, self._kinematic_models, self._kinematic_datas, q))
             for s, slot in enumerate(self._slots):
-                list(map(pin.updateFramePlacement, slot.models, slot.datas, slot.frames))
-                x = np.array(slot.translations)
+                q = state.q if slot.full else state.q[slot.rows]
+                # One call per member and frame: forward kinematics, the frame's
+                # placement (read through the persistent views) and its Jacobian.
                 J = np.array(
                     list(
                         map(
-                            pin.getFrameJacobian,
+                            pin.computeFrameJacobian,
                             slot.models,
                             slot.datas,
+                            q,
                             slot.frames,
                             repeat(_WORLD_ALIGNED),
                         )
                     )
                 )[:, :3]
+                if self._live_views:
+                    x = np.array(slot.translations)
+                else:
+                    x = np.array(
+                        [d.oMf[f].translation for d, f in zip(slot.datas, slot.frames, strict=True)]
+                    )
                 if slot.full:
                     frame_x[s] = x
                     frame_J[s] = J
@@ -369,10 +395,31 @@ class ArmGroup(AgentGroup):
         """(q̇ [N, n], ν = q̇ [N, n])."""
         return state.qdot, state.qdot
 
+    def reduced_momenta(self, state: ArmState) -> Array:
+        """The reduced momenta p̃ = p [N, n] (S = I)."""
+        return state.p
+
     def dynamics(self, state: ArmState, tau: Array) -> tuple[Array, Array]:
         """q̇ = M⁻¹ p, ṗ = τ - ∂H/∂q = τ - (g - Cᵀ q̇)."""
         dH_dq = self._gravity(state) - self._coriolis(state)
         return state.qdot, tau - dH_dq
+
+    def attach_avoidance(self, avoidance: Any) -> None:
+        """Check that no member reacts to ``avoidance`` (the members stay obstacles to others).
+
+        Raises:
+            ValueError: a member has a repulsion (:meth:`accepts` refuses those).
+        """
+        repulsions = getattr(avoidance, "repulsions", None)
+        if repulsions is None:
+            return
+        reacting = [
+            agent.name
+            for agent, i in zip(self.agents, self.members.tolist(), strict=True)
+            if repulsions[i] is not None
+        ]
+        if reacting:
+            raise ValueError(f"ArmGroup members cannot react to avoidance: {reacting}")
 
     # -- law -------------------------------------------------------------------
 
@@ -382,11 +429,19 @@ class ArmGroup(AgentGroup):
         if cached is None:
             frame_x, frame_J = self._kinematics(state)
             rows = self.team_rows
-            x = frame_x[self._z_slot, rows]  # [N_c, 3]
-            J = frame_J[self._z_slot, rows]  # [N_c, 3, n]
+            if self._z_first_slot:  # all in the team, z's frame first for everyone
+                x, J = frame_x[0], frame_J[0]
+            else:
+                x = frame_x[self._z_slot, rows]  # [N_c, 3]
+                J = frame_J[self._z_slot, rows]  # [N_c, 3, n]
             components = self._z_components
-            z = np.take_along_axis(x, components, axis=1)
-            J_z = np.take_along_axis(J, components[:, :, None], axis=1)
+            if self._z_common is None:
+                z = np.take_along_axis(x, components, axis=1)
+                J_z = np.take_along_axis(J, components[:, :, None], axis=1)
+            elif self._z_common == [0, 1, 2]:
+                z, J_z = x, J
+            else:
+                z, J_z = x[:, self._z_common], J[:, self._z_common]
             cached = state.extra["team"] = (z, J_z)
         return cached
 
@@ -396,7 +451,7 @@ class ArmGroup(AgentGroup):
             return None
         z, _ = self._team_terms(state)
         if self._all_team:
-            return z
+            return z.copy()
         out = np.full((len(self), self.dim), np.nan)
         out[self.team_rows] = z
         return out
@@ -459,14 +514,8 @@ class ArmGroup(AgentGroup):
         return [None] * len(self)
 
     def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
-        """Each member's controller's branch code (1: smooth laws)."""
-        return np.array(
-            [
-                agent.controller.branch_code(mode)
-                for agent, mode in zip(self.agents, modes, strict=True)
-            ],
-            dtype=np.int64,
-        )
+        """1 for every member: the manipulator law is smooth (its controller's branch code)."""
+        return np.ones(len(self), dtype=np.int64)
 
     # -- logs ------------------------------------------------------------------
 

@@ -106,9 +106,15 @@ class WheeledTeamGroup(AgentGroup):
         index: dict[str, int],
         dim: int,
     ) -> None:
-        """Args: agents: the members (all accepted); members: their team
-        indices; offsets: where each member's q starts in the team vector;
-        index: team index of every agent name; dim: ℓ of the team's z."""
+        """Build it.
+
+        Args:
+            agents: the members (all accepted).
+            members: their team indices.
+            offsets: where each member's q starts in the team vector.
+            index: team index of every agent name.
+            dim: ℓ of the team's z.
+        """
         super().__init__(agents, members, offsets)
         bodies = np.array([_body(a.model)[:6] for a in self.agents])
         self.mass, self.md, self.me, self.inertia, self.b, self.R = bodies.T
@@ -187,7 +193,7 @@ class WheeledTeamGroup(AgentGroup):
         return WheeledState(q, p_t, c, s, nu, qdot)
 
     def positions(self, state: WheeledState) -> Array:
-        """q [N, 3]."""
+        """Q [N, 3]."""
         return state.q
 
     def velocities(self, state: WheeledState) -> tuple[Array, Array]:
@@ -214,7 +220,7 @@ class WheeledTeamGroup(AgentGroup):
     # -- law -------------------------------------------------------------------
 
     def cooperative_variables(self, state: WheeledState) -> Array:
-        """z = (x, y[, h]) [N, ℓ]."""
+        """Z = (x, y[, h]) [N, ℓ]."""
         if self.variable_dim == 2:
             return state.q[:, :2]
         return np.column_stack([state.q[:, :2], self.height])
@@ -373,7 +379,7 @@ class WheeledTeamGroup(AgentGroup):
         return 0.5 * np.einsum("na,na->n", state.p_t, w) + V_d, V_d
 
     def momenta(self, state: WheeledState) -> Array:
-        """p = M q̇ [N, 3]."""
+        """P = M q̇ [N, 3]."""
         c, s = state.c, state.s
         v, w = state.nu[:, 0], state.nu[:, 1]
         return np.stack(

@@ -51,8 +51,13 @@ class AgentGroup(ABC):
     cooperative: bool = False
 
     def __init__(self, agents: Sequence[Any], members: Sequence[int], offsets: Sequence[int]):
-        """Args: agents: the members; members: their team indices; offsets: where
-        each member's q starts in the team state vector."""
+        """Build it.
+
+        Args:
+            agents: the members.
+            members: their team indices.
+            offsets: where each member's q starts in the team state vector.
+        """
         self.agents = list(agents)
         self.members = np.asarray(members, dtype=np.int64)
         model = self.agents[0].model
@@ -78,7 +83,7 @@ class AgentGroup(ABC):
 
     @abstractmethod
     def positions(self, state: Any) -> Array:
-        """q of every member [N, n]."""
+        """Q of every member [N, n]."""
 
     @abstractmethod
     def velocities(self, state: Any) -> tuple[Array, Array]:
@@ -100,7 +105,7 @@ class AgentGroup(ABC):
     # -- law -------------------------------------------------------------------
 
     def cooperative_variables(self, state: Any) -> Array | None:
-        """z of every member [N, ℓ] (None unless ``cooperative``)."""
+        """Z of every member [N, ℓ] (None unless ``cooperative``)."""
         return None
 
     @abstractmethod
@@ -147,7 +152,7 @@ class AgentGroup(ABC):
 
     @abstractmethod
     def residuals(self, state: Any) -> Array:
-        """max |A(q)ᵀ q̇| of every member [N] (0 without constraints)."""
+        """Max |A(q)ᵀ q̇| of every member [N] (0 without constraints)."""
 
     def matching(self, state: Any, modes: Any) -> Array:
         """Largest matching-condition residual of every member [N] (NaN: nothing to match)."""
@@ -155,7 +160,7 @@ class AgentGroup(ABC):
 
 
 class NetworkArrays:
-    r"""The members' consensus inputs u_i = Σ_j W_ij (z_j - z_i + r_ji) + K_L (z*_i - z_i), as arrays.
+    r"""The members' consensus inputs u_i = Σ W_ij (z_j - z_i + r_ji) + K_L (z*_i - z_i), as arrays.
 
     Built from each member's :class:`~nhpbc.team.LocalCoupling`: row i of the
     neighbour table lists member i's neighbours (team indices), weights and
@@ -166,8 +171,13 @@ class NetworkArrays:
     """
 
     def __init__(self, couplings: Sequence[Any], index: dict[str, int], dim: int) -> None:
-        """Args: couplings: one LocalCoupling per member; index: team index of
-        each agent name; dim: ℓ."""
+        """Build it.
+
+        Args:
+            couplings: one LocalCoupling per member.
+            index: team index of each agent name.
+            dim: ℓ.
+        """
         count = len(couplings)
         degree = max((len(c.neighbours) for c in couplings), default=0)
         self.dim = dim
@@ -192,7 +202,7 @@ class NetworkArrays:
         self.any_leader = bool(np.any(self.has_leader))
 
     def compute(self, z_own: Array, z_team: Array) -> Array:
-        """u [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ]."""
+        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ]."""
         u = np.zeros_like(z_own)
         for j in range(self.source.shape[1]):
             error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
@@ -216,8 +226,14 @@ class PerAgentGroup(AgentGroup):
     """
 
     def __init__(self, agent: Any, member: int, offset: int, index: dict[str, int]) -> None:
-        """Args: agent: the agent; member: its team index; offset: where its q
-        starts in the team vector; index: team index of every agent name."""
+        """Build it.
+
+        Args:
+            agent: the agent.
+            member: its team index.
+            offset: where its q starts in the team vector.
+            index: team index of every agent name.
+        """
         super().__init__([agent], [member], [offset])
         self.agent = agent
         self.model = agent.model
@@ -236,7 +252,7 @@ class PerAgentGroup(AgentGroup):
         return self.model.reduce(x[self._q], x[self._p])
 
     def positions(self, state: Any) -> Array:
-        """q [1, n]."""
+        """Q [1, n]."""
         return state.q[None, :]
 
     def velocities(self, state: Any) -> tuple[Array, Array]:
@@ -259,7 +275,7 @@ class PerAgentGroup(AgentGroup):
         return {name: z[j] for name, j in self._neighbours}
 
     def cooperative_variables(self, state: Any) -> Array | None:
-        """z [1, ℓ]."""
+        """Z [1, ℓ]."""
         if not self.cooperative:
             return None
         return self.controller.compute_cooperative_variable(state.q)[None, :]
@@ -312,7 +328,7 @@ class PerAgentGroup(AgentGroup):
         return np.array([energy.H_d]), np.array([energy.V_d])
 
     def momenta(self, state: Any) -> Array:
-        """p [1, n]."""
+        """P [1, n]."""
         return state.p[None, :]
 
     def residuals(self, state: Any) -> Array:

@@ -919,7 +919,7 @@ def _avoidance_log(
         pair_minimum={
             (names[a], names[b]): value for (a, b), value in sorted(team.pair_minimum.items())
         },
-        final_sources={name: avoidance.active_sources(i) for i, name in enumerate(names)},
+        final_sources=dict(zip(names, avoidance.all_active_sources(), strict=True)),
         safety_margin=avoidance.safety_margin,
         reacting=[name for name, r in zip(names, avoidance.repulsions, strict=True) if r],
     )

@@ -1,0 +1,233 @@
+"""Batched groups (nhpbc.simulation.batch) against the per-agent path, to round-off.
+
+The per-agent path (each model's reduce/dynamics, each controller's
+compute_input/compute_energy) is the reference: the batched group must give
+the same numbers at random states, the same closed loop over a run, and read
+only its members' neighbours' z.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nhpbc.io import scenario_from_dict
+from nhpbc.simulation import simulate
+from nhpbc.simulation.batch import WheeledTeamGroup
+from nhpbc.simulation.groups import PerAgentGroup
+from nhpbc.simulation.simulator import SimulationOptions, _Team, log_rate_of
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import scaling  # noqa: E402
+
+
+def _team(n: int = 12, **changes) -> dict:
+    data = scaling._ring("ddr", n, 1.0)
+    for agent in data["agents"]:
+        agent["controller"].update(changes.get("controller", {}))
+    if "model" in changes:
+        for agent in data["agents"]:
+            agent["model"] = dict(changes["model"])
+    if "avoidance" in changes:
+        if changes["avoidance"] is None:
+            data.pop("avoidance")
+        else:
+            data["avoidance"].update(changes["avoidance"])
+    if "point" in changes:
+        for agent in data["agents"]:
+            agent["cooperative"] = {"point": changes["point"]}
+        for edge in data["graph"]["edges"]:
+            edge["offset"] = [*edge["offset"], 0.0]
+        for leader in data["graph"]["leaders"]:
+            leader["target"] = [*leader["target"], 0.3]
+    return data
+
+
+VARIANTS = {
+    "urdf wheels + APF rotated": {},
+    "gyroscopic": {"avoidance": {"gyroscopic": 2.0}},
+    "velocity dependent": {"avoidance": {"velocity_dependent": {"max_deceleration": 2.0}}},
+    "heading goal (branch 2)": {
+        "controller": {
+            "goal": {"r": [0.4]},
+            "Q_r_goal": 2.0,
+            "switch": {"position_threshold": 50.0, "velocity_threshold": 50.0},
+        }
+    },
+    "K_v in input space": {
+        "controller": {"reduced_damping": None, "K_v": [[0.03, 0.01], [0.01, 0.03]]}
+    },
+    "built-in model, z = (x, y, h)": {
+        "model": {"type": "differential_drive", "mass": 2.0, "inertia": 0.5, "com_offset": 0.1},
+        "avoidance": None,
+        "point": [0.0, 0.0, 0.4],
+    },
+    "M_ds and M_dr": {"controller": {"M_ds": 3.0, "M_dr": 0.7}},
+}
+
+
+def _fixture(variant: dict, n: int = 12):
+    data = _team(n, **copy.deepcopy(variant))
+    for agent in data["agents"]:
+        agent["controller"] = {k: v for k, v in agent["controller"].items() if v is not None}
+    scenario = scenario_from_dict(data)
+    team = _Team(scenario.agents, scenario.options, scenario.avoidance, scenario.graph)
+    return scenario, team
+
+
+def _random_state(team: _Team, rng: np.random.Generator, spread: float = 0.35) -> np.ndarray:
+    x = team.initial_state()
+    for (sq, sp), agent in zip(team.slices, team.agents, strict=True):
+        x[sq] = agent.q0 + np.r_[rng.normal(0.0, spread, 2), rng.normal(0.0, 1.5)]
+        x[sp] = rng.normal(0.0, 0.6, 2)
+    return x
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_group_equals_the_per_agent_path_at_random_states(name):
+    scenario, team = _fixture(VARIANTS[name])
+    batched = team.build_groups("always")
+    assert len(batched) == 1 and isinstance(batched[0], WheeledTeamGroup)
+    single = team.build_groups("never")
+    assert all(isinstance(g, PerAgentGroup) for g in single)
+    group = batched[0]
+    rng = np.random.default_rng(3)
+    contacts_seen = 0
+    for _ in range(6):
+        x = _random_state(team, rng)
+        modes = np.where(rng.random(len(group)) < 0.5, 2, 1) if "goal" in name else None
+        s_batch = group.evaluate(x)
+        s_single = [g.evaluate(x) for g in single]
+        modes_batch = group.initial_modes(0.0, s_batch) if modes is None else modes.astype(np.int64)
+        modes_single = [[int(m)] for m in modes_batch]
+        z = team.cooperative_array(batched, [s_batch])
+        assert np.array_equal(z, team.cooperative_array(single, s_single))
+        if team.avoidance is not None:
+            team.batched = set()
+            team.sense_groups(single, s_single, 0.0, 0.0)
+            contacts_seen += len(team.avoidance.contacts)
+        tau_b = group.inputs(s_batch, modes_batch, z, 0.0)
+        tau_s = np.vstack(
+            [g.inputs(s, m, z, 0.0) for g, s, m in zip(single, s_single, modes_single, strict=True)]
+        )
+        scale = max(1.0, float(np.max(np.abs(tau_s))))
+        np.testing.assert_allclose(tau_b, tau_s, rtol=0, atol=1e-12 * scale)
+        qdot_b, pdot_b = group.dynamics(s_batch, tau_b)
+        for j, (g, s) in enumerate(zip(single, s_single, strict=True)):
+            qdot, pdot = g.dynamics(s, tau_s[j : j + 1])
+            np.testing.assert_allclose(qdot_b[j], qdot[0], rtol=0, atol=1e-13)
+            np.testing.assert_allclose(pdot_b[j], pdot[0], rtol=0, atol=1e-11 * scale)
+        H_b, V_b = group.energies(s_batch, modes_batch)
+        for j, (g, s, m) in enumerate(zip(single, s_single, modes_single, strict=True)):
+            H, V = g.energies(s, m)
+            assert H_b[j] == pytest.approx(H[0], rel=1e-12, abs=1e-12)
+            assert V_b[j] == pytest.approx(V[0], rel=1e-12, abs=1e-12)
+            np.testing.assert_allclose(group.momenta(s_batch)[j], s.p, atol=1e-13)
+            assert group.residuals(s_batch)[j] == pytest.approx(g.residuals(s)[0], abs=1e-13)
+    if team.avoidance is not None:
+        assert contacts_seen > 0  # the repulsion was part of the comparison
+
+
+def test_group_guards_match_the_per_agent_guards():
+    variant = copy.deepcopy(VARIANTS["heading goal (branch 2)"])
+    variant["controller"]["switch"] = {"position_threshold": 0.3, "velocity_threshold": 0.4}
+    scenario, team = _fixture(variant)
+    group = team.build_groups("always")[0]
+    single = team.build_groups("never")
+    rng = np.random.default_rng(5)
+    fired = total = 0
+    for _ in range(8):
+        x = _random_state(team, rng, spread=0.1)
+        s_batch = group.evaluate(x)
+        s_single = [g.evaluate(x) for g in single]
+        z = team.cooperative_array(single, s_single)
+        modes = group.initial_modes(0.0, s_batch)
+        made = group.settle(0.0, s_batch, modes, z)
+        expected = []
+        for j, (g, s) in enumerate(zip(single, s_single, strict=True)):
+            m = g.initial_modes(0.0, s)
+            if g.settle(0.0, s, m, z):
+                expected.append(j)
+        assert [j for j, *_ in made] == expected
+        fired += len(expected)
+        total += len(group)
+    assert 0 < fired < total  # the guards discriminate
+
+
+def test_batched_run_equals_the_per_agent_run():
+    wide = {"avoidance": {"influence_distance": 0.9}}
+    scenario, _ = _fixture(wide, n=20)
+    results = {}
+    for batch in ("never", "always"):
+        options = dataclasses.replace(scenario.options, batch=batch, duration=1.0)
+        s2, _ = _fixture(wide, n=20)
+        results[batch] = simulate(s2.agents, options, graph=s2.graph, avoidance=s2.avoidance)
+    a, b = results["never"], results["always"]
+    assert a.failure is None and b.failure is None
+    assert np.nanmin(a.avoidance.min_distance) < 0.85  # the fields acted
+    for name in a.agents:
+        for key in ("q", "nu", "tau", "H_d", "V_d"):
+            np.testing.assert_allclose(
+                getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-9
+            )
+    np.testing.assert_allclose(b.team.coupling, a.team.coupling, rtol=1e-12)
+
+
+def test_a_member_reads_only_its_neighbours_z():
+    scenario, team = _fixture({"avoidance": None}, n=12)
+    group = team.build_groups("always")[0]
+    x = _random_state(team, np.random.default_rng(0))
+    state = group.evaluate(x)
+    z = team.cooperative_array([group], [state])
+    modes = group.initial_modes(0.0, state)
+    tau = group.inputs(state, modes, z, 0.0)
+    # Agent 5's neighbours in the ring are 4 and 6: moving agent 9's z changes nothing for 5.
+    moved = z.copy()
+    moved[9] += 3.0
+    tau_moved = group.inputs(group.evaluate(x), modes, moved, 0.0)
+    assert np.array_equal(tau_moved[5], tau[5])
+    assert not np.allclose(tau_moved[8], tau[8])  # 9's neighbour feels it
+    moved = z.copy()
+    moved[4] += 3.0
+    assert not np.allclose(group.inputs(group.evaluate(x), modes, moved, 0.0)[5], tau[5])
+
+
+def test_auto_batches_large_groups_only_and_keeps_others_per_agent():
+    scenario, team = _fixture({}, n=12)
+    assert all(isinstance(g, PerAgentGroup) for g in team.build_groups("auto"))
+    scenario, team = _fixture({}, n=20)
+    groups = team.build_groups("auto")
+    assert len(groups) == 1 and len(groups[0]) == 20
+
+
+def test_log_rate_defaults():
+    assert log_rate_of(SimulationOptions(1.0, control_rate=50.0), 10) == 50.0
+    assert log_rate_of(SimulationOptions(1.0, control_rate=50.0), 101) == 30.0
+    assert log_rate_of(SimulationOptions(1.0), 3) == 100.0
+    assert log_rate_of(SimulationOptions(1.0, control_rate=50.0, log_rate=5.0), 1000) == 5.0
+
+
+def test_sampled_logs_hold_the_applied_inputs():
+    scenario, _ = _fixture({"avoidance": None}, n=4)
+    options = dataclasses.replace(scenario.options, duration=0.3, log_rate=50.0)
+    result = simulate(scenario.agents, options, graph=scenario.graph)
+    assert result.t.tolist() == pytest.approx(
+        [0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.14, 0.16, 0.18, 0.2, 0.22, 0.24, 0.26, 0.28, 0.3]
+    )
+    # τ logged at a sample is the law at that sample's state.
+    team = _Team(scenario.agents, options, None, scenario.graph)
+    groups = team.build_groups("never")
+    x = np.concatenate(
+        [np.r_[result.agents[a.name].q[7], result.agents[a.name].p_t[7]] for a in scenario.agents]
+    )
+    states = [g.evaluate(x) for g in groups]
+    z = team.cooperative_array(groups, states)
+    for g, s in zip(groups, states, strict=True):
+        tau = g.inputs(s, g.initial_modes(0.0, s), z, 0.14)
+        np.testing.assert_allclose(result.agents[g.agent.name].tau[7], tau[0], atol=1e-12)
