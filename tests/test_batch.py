@@ -231,3 +231,24 @@ def test_sampled_logs_hold_the_applied_inputs():
     for g, s in zip(groups, states, strict=True):
         tau = g.inputs(s, g.initial_modes(0.0, s), z, 0.14)
         np.testing.assert_allclose(result.agents[g.agent.name].tau[7], tau[0], atol=1e-12)
+
+
+def test_batched_arm_run_equals_the_per_agent_run():
+    data = scaling._ring("arm", 20, 0.5)
+    results = {}
+    for batch in ("never", "always"):
+        scenario = scenario_from_dict(copy.deepcopy(data))
+        options = dataclasses.replace(scenario.options, batch=batch)
+        team = _Team(scenario.agents, options, None, scenario.graph)
+        kinds = {type(g).__name__ for g in team.build_groups(batch)}
+        assert kinds == ({"PerAgentGroup"} if batch == "never" else {"ArmGroup"})
+        results[batch] = simulate(scenario.agents, options, graph=scenario.graph)
+    a, b = results["never"], results["always"]
+    assert a.failure is None and b.failure is None
+    moved = max(np.max(np.abs(log.q[-1] - log.q[0])) for log in a.agents.values())
+    assert moved > 1e-3
+    for name in a.agents:
+        for key in ("q", "nu", "tau", "H_d"):
+            np.testing.assert_allclose(
+                getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-10
+            )

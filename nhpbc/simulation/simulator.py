@@ -204,6 +204,7 @@ class _Team:
 
         Groups are ordered by their first member; every agent is in exactly one.
         """
+        from .arm_group import ArmGroup
         from .batch import WheeledTeamGroup
 
         offsets = [sq.start for sq, _ in self.slices]
@@ -211,8 +212,12 @@ class _Team:
         if batch != "never":
             for i, agent in enumerate(self.agents):
                 if WheeledTeamGroup.accepts(agent) and i in self.cooperative:
-                    key = (WheeledTeamGroup, _batch_signature(agent))
-                    kinds.setdefault(key, []).append(i)
+                    key: tuple[Any, ...] = (WheeledTeamGroup, _batch_signature(agent))
+                elif ArmGroup.accepts(agent) and not self._reacts(i):
+                    key = (ArmGroup, agent.model.n)
+                else:
+                    continue
+                kinds.setdefault(key, []).append(i)
         smallest = 2 if batch == "always" else BATCH_THRESHOLD
         grouped: dict[int, AgentGroup] = {}
         batched: set[int] = set()
@@ -238,6 +243,10 @@ class _Team:
                 groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
         self.batched = batched
         return groups
+
+    def _reacts(self, i: int) -> bool:
+        """Agent i's controller reacts to the sensed repulsion."""
+        return self.avoidance is not None and self.avoidance.repulsions[i] is not None
 
     def first_diverged(self, groups: list[AgentGroup], states: list[Any]) -> int | None:
         """Team index of the first agent whose state is non-finite or out of bounds."""
