@@ -252,3 +252,64 @@ def test_batched_arm_run_equals_the_per_agent_run():
             np.testing.assert_allclose(
                 getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-10
             )
+
+
+def _crowd(seed: int, spread: float, scenario) -> tuple[list, list]:
+    rng = np.random.default_rng(seed)
+    qs = [
+        np.array(a.q0) + np.r_[rng.normal(0, spread, 2), rng.normal(0, 2)] for a in scenario.agents
+    ]
+    return qs, [rng.normal(0, 1, 3) for _ in scenario.agents]
+
+
+def test_pooled_sensing_of_wheeled_bases_equals_the_per_agent_sensing():
+    scenario, _ = _fixture({"avoidance": {"velocity_dependent": {"max_deceleration": 2.0}}}, n=30)
+    avoidance = scenario.avoidance
+    pool, others = avoidance._pool, avoidance._others
+    assert pool is not None and not others
+    queries = {"pool": 0, "per agent": 0}
+    for seed in range(40):
+        qs, qdots = _crowd(seed, 0.4, scenario)
+        avoidance.pair_evaluations = 0
+        pooled = {(c.a, c.b): c for c in avoidance.sense(qs, qdots, 0.3)}
+        queries["pool"] += avoidance.pair_evaluations
+        avoidance._pool, avoidance._others = None, list(range(len(qs)))
+        avoidance.pair_evaluations = 0
+        single = {(c.a, c.b): c for c in avoidance.sense(qs, qdots, 0.3)}
+        queries["per agent"] += avoidance.pair_evaluations
+        avoidance._pool, avoidance._others = pool, others
+        assert pooled.keys() == single.keys()
+        for key, c in single.items():
+            d = pooled[key]
+            assert d.distance == pytest.approx(c.distance, abs=1e-11)
+            np.testing.assert_allclose(d.gradient_a, c.gradient_a, atol=1e-9)
+            np.testing.assert_allclose(d.gradient_b, c.gradient_b, atol=1e-9)
+            assert d.approach_speed == pytest.approx(c.approach_speed, abs=1e-9)
+    assert queries["pool"] < queries["per agent"]  # the box bound prunes
+
+
+def test_box_bound_is_a_lower_bound_of_the_piece_distance():
+    scenario, _ = _fixture({}, n=6)
+    avoidance = scenario.avoidance
+    pool, geometries = avoidance._pool, avoidance.geometries
+    pieces = len(geometries[0].pieces)
+    tight = 0
+    for seed in range(60):
+        qs, _ = _crowd(seed, 0.7, scenario)
+        for g, q in zip(geometries, qs, strict=True):
+            g.update(q)
+        pool.place(qs, None)
+        k, l = np.meshgrid(np.arange(pieces), np.arange(pieces), indexing="ij")
+        k, l = k.ravel(), l.ravel()
+        zeros = np.zeros_like(k)
+        bounds = pool.box_bounds(zeros, k, zeros + 1, l)
+        for kk, ll, bound in zip(k.tolist(), l.tolist(), bounds.tolist(), strict=True):
+            true = avoidance.backend.distance(
+                geometries[0].pieces[kk].handle,
+                geometries[0].piece_pose(kk),
+                geometries[1].pieces[ll].handle,
+                geometries[1].piece_pose(ll),
+            ).distance
+            assert bound <= true + 1e-9
+            tight += bound > 0.9 * true > 0.0
+    assert tight > 0

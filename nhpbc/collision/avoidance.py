@@ -244,10 +244,12 @@ class Avoidance:
         filtered piece by piece with arrays over all of them; only the piece
         pairs that survive reach the distance backend.
         """
-        for geometry, q in zip(self.geometries, qs, strict=True):
-            geometry.update(q)
+        for i in self._others:
+            self.geometries[i].update(qs[i])
         pool = self._pool
         if pool is not None:
+            # Pooled bases are placed as arrays; their geometry objects only
+            # where a narrow-phase query needs them (below).
             pool.place(qs, qdots)
         centers, radii = self._bounding_spheres()
         if qdots is None or not np.any(np.isfinite(self._decelerations)):
@@ -271,7 +273,13 @@ class Avoidance:
             rows_a, rows_b = pool.row[pairs[:, 0]], pool.row[pairs[:, 1]]
             both = np.flatnonzero((rows_a >= 0) & (rows_b >= 0))
             if both.size:
-                piece_gaps = pool.gaps(rows_a[both], rows_b[both])
+                ra, rb = rows_a[both], rows_b[both]
+                piece_gaps = pool.gaps(ra, rb)
+                # The boxes' bound where the spheres do not already rule a piece pair out.
+                m, k, l = np.nonzero(piece_gaps <= cutoffs[both, None, None])
+                piece_gaps[m, k, l] = np.maximum(
+                    piece_gaps[m, k, l], pool.box_bounds(ra[m], k, rb[m], l)
+                )
                 near = np.any(piece_gaps <= cutoffs[both, None, None], axis=(1, 2))
                 skip[both[~near]] = True
                 for m in np.flatnonzero(near):
@@ -286,6 +294,8 @@ class Avoidance:
             if piece_gaps is not None:
                 assert pool is not None
                 poses = (pool.poses(int(pool.row[a])), pool.poses(int(pool.row[b])))
+                self.geometries[a].update(qs[a])
+                self.geometries[b].update(qs[b])
             contact = self._closest(a, b, float(cutoffs[m]), qdots, piece_gaps, poses)
             if contact is not None:
                 contacts.append(contact)
@@ -499,6 +509,8 @@ class Avoidance:
         Approach speeds are those of the last :meth:`update` (zero for a pair
         not then in range).
         """
+        if self._pool is not None and hasattr(self._pool, "q"):
+            self._pool.sync(self.geometries)  # the others where last sensed
         geometry = self.geometries[i]
         geometry.update(q)
         center, radius = geometry.bounding_sphere()
@@ -581,6 +593,17 @@ class _PlanarPool:
         for j, g in enumerate(planar):
             self.local_rotation[j, : len(g.pieces)] = g.local_rotations  # type: ignore[attr-defined]
         self._poses: dict[tuple[int, int], pin.SE3] = {}
+        # Each piece's box in the base frame (centre, half extents), for the
+        # separating-axis bound of :meth:`gaps`; padded pieces are empty.
+        self.box_center = np.zeros((len(planar), width, 3))
+        self.box_half = np.zeros((len(planar), width, 3))
+        for j, g in enumerate(planar):
+            for k, piece in enumerate(g.pieces):
+                corners = _local_box(piece.shape)
+                placed = corners @ g.local_rotations[k].T + g.local_translations[k]  # type: ignore[attr-defined]
+                low, high = placed.min(axis=0), placed.max(axis=0)
+                self.box_center[j, k] = 0.5 * (low + high)
+                self.box_half[j, k] = 0.5 * (high - low)
 
     def place(self, qs: Sequence[Array], qdots: Sequence[Array] | None) -> None:
         """World piece origins [N_p, P, 3] at the bases' q (and their q̇)."""
@@ -602,6 +625,15 @@ class _PlanarPool:
         self.centers[:, :, 2] = local[:, :, 2]
         self._c, self._s = c, s
         self._poses = {}
+        box = self.box_center
+        self.box_world = np.empty_like(box)
+        self.box_world[:, :, 0] = q[:, None, 0] + (
+            c[:, None] * box[:, :, 0] - s[:, None] * box[:, :, 1]
+        )
+        self.box_world[:, :, 1] = q[:, None, 1] + (
+            s[:, None] * box[:, :, 0] + c[:, None] * box[:, :, 1]
+        )
+        self.box_world[:, :, 2] = box[:, :, 2]
 
     def pose(self, row: int, k: int) -> pin.SE3:
         """World placement of piece ``k`` of base ``row`` (as PlanarBodyGeometry.piece_pose)."""
@@ -632,6 +664,75 @@ class _PlanarPool:
         ca, cb = self.centers[rows_a], self.centers[rows_b]
         distance = np.linalg.norm(ca[:, :, None, :] - cb[:, None, :, :], axis=3)
         return distance - self.piece_radius[rows_a, :, None] - self.piece_radius[rows_b, None, :]
+
+    def box_bounds(
+        self,
+        rows_a: npt.NDArray[np.int64],
+        k: npt.NDArray[np.int64],
+        rows_b: npt.NDArray[np.int64],
+        l: npt.NDArray[np.int64],
+    ) -> Array:
+        """Separating-axis lower bounds of the distance of pieces (row_a, k) and (row_b, l).
+
+        Each piece's box in its base frame turns with the base about the
+        vertical. Along a unit axis u the projections of two convex sets are
+        at least |Δc·u| - h_a(u) - h_b(u) apart, so is the sets' distance; with
+        the in-plane axes of both boxes and the vertical,
+        ρ ≥ √(max(0, s_plane)² + max(0, s_z)²) (or the larger of the two when
+        both overlap). The pieces are inside their boxes, so the bound holds
+        for them.
+        """
+        c, s = self._c, self._s
+        ca, sa, cb, sb = c[rows_a], s[rows_a], c[rows_b], s[rows_b]
+        delta = self.box_world[rows_b, l] - self.box_world[rows_a, k]
+        dx, dy, dz = delta[:, 0], delta[:, 1], delta[:, 2]
+        ha, hb = self.box_half[rows_a, k], self.box_half[rows_b, l]
+        cos_d = np.abs(ca * cb + sa * sb)  # |cos(θ_b - θ_a)|
+        sin_d = np.abs(sb * ca - cb * sa)  # |sin(θ_b - θ_a)|
+        a_on_b1 = ha[:, 0] * cos_d + ha[:, 1] * sin_d
+        a_on_b2 = ha[:, 0] * sin_d + ha[:, 1] * cos_d
+        b_on_a1 = hb[:, 0] * cos_d + hb[:, 1] * sin_d
+        b_on_a2 = hb[:, 0] * sin_d + hb[:, 1] * cos_d
+        plane = np.maximum(
+            np.maximum(
+                np.abs(dx * ca + dy * sa) - ha[:, 0] - b_on_a1,
+                np.abs(dy * ca - dx * sa) - ha[:, 1] - b_on_a2,
+            ),
+            np.maximum(
+                np.abs(dx * cb + dy * sb) - hb[:, 0] - a_on_b1,
+                np.abs(dy * cb - dx * sb) - hb[:, 1] - a_on_b2,
+            ),
+        )
+        vertical = np.abs(dz) - ha[:, 2] - hb[:, 2]
+        return np.where(
+            (plane > 0.0) | (vertical > 0.0),
+            np.hypot(np.maximum(plane, 0.0), np.maximum(vertical, 0.0)),
+            np.maximum(plane, vertical),
+        )
+
+    def sync(self, geometries: Sequence[AgentGeometry]) -> None:
+        """Place every pooled geometry object where the pool last placed it."""
+        for j, i in enumerate(self.indices.tolist()):
+            geometries[i].update(self.q[j])
+
+
+def _local_box(shape: Any) -> Array:
+    """Corners of a box that contains ``shape``, in the shape's frame [8, 3]."""
+    if shape.kind == "box":
+        half = np.asarray(shape.half_extents, dtype=float)
+    elif shape.kind == "sphere":
+        half = np.full(3, shape.radius)
+    elif shape.kind in ("cylinder", "cone"):
+        half = np.array([shape.radius, shape.radius, 0.5 * shape.length])
+    elif shape.kind == "capsule":
+        half = np.array([shape.radius, shape.radius, 0.5 * shape.length + shape.radius])
+    else:
+        vertices = np.asarray(shape.vertices, dtype=float)
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        signs = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)], dtype=bool)
+        return np.where(signs, high, low)
+    signs = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)]) * 2.0 - 1.0
+    return signs * half
 
 
 def _speed_bound(geometry: AgentGeometry, q: Array, qdot: Array) -> float:
