@@ -14,8 +14,15 @@ core; growth exponent ≤ 1.15 from N = 10 to 1000.
 
 from __future__ import annotations
 
+import cProfile
+import dataclasses
 import json
+import os
+import platform
+import pstats
 import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -128,23 +135,84 @@ def _ring(kind: str, n: int, duration: float) -> dict:
     return data
 
 
-def _measure(kind: str, n: int, duration: float) -> dict:
+def _measure(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
+    """One run in this process: wall time, real-time factor, what happened."""
     scenario = scenario_from_dict(_ring(kind, n, duration))
+    options = dataclasses.replace(scenario.options, batch=batch)
     start = time.perf_counter()
-    result = simulate(
-        scenario.agents, scenario.options, graph=scenario.graph, avoidance=scenario.avoidance
-    )
+    result = simulate(scenario.agents, options, graph=scenario.graph, avoidance=scenario.avoidance)
     wall = time.perf_counter() - start
     simulated = float(result.t[-1])
-    return {
+    row = {
         "agents": n,
+        "batch": batch,
         "simulated_s": simulated,
         "wall_s": wall,
         "wall_per_simulated_s": wall / simulated,
         "realtime_factor": simulated / wall,
+        "log_samples": int(result.t.size),
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "failure": result.failure,
+        "leader_error_m": float(next(iter(result.team.leader_errors.values()))[-1]),
     }
+    if result.avoidance is not None:
+        closest = result.avoidance.closest
+        row["closest_approach_m"] = None if closest is None else closest[0]
+        row["below_safety_margin"] = bool(
+            closest is not None and closest[0] < result.avoidance.safety_margin
+        )
+    return row
+
+
+def _isolated(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
+    """:func:`_measure` in a fresh interpreter (its own peak memory, nothing cached)."""
+    output = subprocess.run(
+        [sys.executable, __file__, "--one", kind, str(n), str(duration), batch],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def _profile(kind: str, n: int, duration: float) -> dict:
+    """Where the time of one run goes: cumulative time of the phases of a sampled step."""
+    scenario = scenario_from_dict(_ring(kind, n, duration))
+    profiler = cProfile.Profile()
+    profiler.enable()
+    simulate(scenario.agents, scenario.options, graph=scenario.graph, avoidance=scenario.avoidance)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+    total = max(v[3] for v in stats.values())
+    groups = ("batch.py", "arm_group.py", "groups.py")
+
+    def cumulative(match) -> float:  # noqa: ANN001
+        return sum(v[3] for k, v in stats.items() if match(k))
+
+    phases = {
+        "sensing (Avoidance.update: placement, filters, coal queries, repulsion sums)": (
+            lambda k: k[0].endswith("avoidance.py") and k[2] == "update"
+        ),
+        "  of which coal narrow phase (CoalBackend.distance)": (
+            lambda k: k[0].endswith("coal_.py") and k[2] == "distance"
+        ),
+        "plant (group.evaluate + group.dynamics, all RK4 stages)": (
+            lambda k: k[0].endswith(groups) and k[2] in ("evaluate", "dynamics")
+        ),
+        "laws (group.inputs)": (lambda k: k[0].endswith(groups) and k[2] == "inputs"),
+        "logs (_Recorder.record)": (lambda k: k[0].endswith("simulator.py") and k[2] == "record"),
+        "Pinocchio wrappers (ArmGroup._coriolis, _gravity, _kinematics)": (
+            lambda k: (
+                k[0].endswith("arm_group.py") and k[2] in ("_coriolis", "_gravity", "_kinematics")
+            )
+        ),
+    }
+    out: dict = {"profiled_wall_s": round(total, 4)}
+    for label, match in phases.items():
+        cum = cumulative(match)
+        if cum:
+            out[label] = {"cumtime_s": round(cum, 4), "share": round(cum / total, 3)}
+    return out
 
 
 def _exponent(rows: list[dict], low: int, high: int) -> float:
@@ -153,32 +221,49 @@ def _exponent(rows: list[dict], low: int, high: int) -> float:
 
 
 def main() -> dict:
-    ddr = [_measure("ddr", n, d) for n, d in ((1, 2.0), (10, 1.0), (100, 0.5), (1000, 0.1))]
-    arms = [_measure("arm", n, d) for n, d in ((1, 2.0), (10, 1.0), (100, 0.2))]
+    """All the measurements (about 5 minutes on the 2-core machine)."""
+    ddr = [_isolated("ddr", n, d) for n, d in ((1, 10.0), (10, 5.0), (100, 5.0), (1000, 5.0))]
+    arms = [_isolated("arm", n, d) for n, d in ((1, 10.0), (10, 5.0), (100, 5.0))]
+    per_agent = [
+        _isolated("ddr", n, d, "never") for n, d in ((10, 5.0), (100, 1.0), (1000, 0.2))
+    ] + [_isolated("arm", n, d, "never") for n, d in ((10, 5.0), (100, 1.0))]
+    memory = _isolated("ddr", 1000, 60.0)
     results = {
+        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version()},
         "ddr_ring_apf_100hz": ddr,
         "arm3_ring_100hz": arms,
+        "per_agent_path_for_comparison": per_agent,
+        "memory_1000_ddr_60s": memory,
         "ddr_growth_exponent_10_to_1000": _exponent(ddr, 10, 1000),
+        "ddr_growth_exponent_100_to_1000": _exponent(ddr, 100, 1000),
         "arm3_growth_exponent_10_to_100": _exponent(arms, 10, 100),
-        "targets": {
-            "ddr_1000_realtime": ddr[-1]["realtime_factor"] >= 1.0,
-            "arm3_100_realtime": arms[-1]["realtime_factor"] >= 1.0,
-            "growth_exponent_le_1.15": _exponent(ddr, 10, 1000) <= 1.15,
-        },
+        "profile_1000_ddr_1s": _profile("ddr", 1000, 1.0),
+        "profile_100_arm3_1s": _profile("arm", 100, 1.0),
     }
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    for rows, label in ((ddr, "differential drives, ring + APF"), (arms, "arm3, ring")):
+    results["targets"] = {
+        "ddr_1000_realtime": ddr[-1]["realtime_factor"] >= 1.0,
+        "arm3_100_realtime": arms[-1]["realtime_factor"] >= 1.0,
+        "growth_exponent_le_1.15": results["ddr_growth_exponent_10_to_1000"] <= 1.15,
+        "memory_1000_agents_60s_below_1GiB": memory["peak_rss_mib"] < 1024.0,
+    }
+    fig, ax = plt.subplots(figsize=(5.8, 4.0))
+    for rows, label, style in (
+        (ddr, "differential drives, ring + APF (batched)", "o-"),
+        (arms, "arm3, ring (batched)", "s-"),
+        (per_agent[:3], "differential drives, per-agent path", "o:"),
+        (per_agent[3:], "arm3, per-agent path", "s:"),
+    ):
         ax.loglog(
             [r["agents"] for r in rows],
             [r["wall_per_simulated_s"] for r in rows],
-            "o-",
+            style,
             label=label,
         )
-    ax.axhline(1.0, color="k", linestyle=":", label="real time")
+    ax.axhline(1.0, color="k", linestyle="--", linewidth=0.8, label="real time")
     ax.set_xlabel("agents N")
     ax.set_ylabel("wall time per simulated second [s]")
-    ax.set_title("nhpbc at team scale (100 Hz sampled control)")
-    ax.legend(loc="best", fontsize=8)
+    ax.set_title("nhpbc at team scale (100 Hz sampled control, one core)")
+    ax.legend(loc="best", fontsize=7)
     fig.tight_layout()
     fig.savefig(ROOT / "benchmarks" / "results" / "scaling.png", dpi=120)
     plt.close(fig)
@@ -186,6 +271,10 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--one":
+        kind, n, duration = sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
+        print(json.dumps(_measure(kind, n, duration, sys.argv[5] if len(sys.argv) > 5 else "auto")))
+        sys.exit(0)
     numbers = main()
     out = ROOT / "benchmarks" / "results" / "scaling.json"
     out.write_text(json.dumps(numbers, indent=2) + "\n")

@@ -313,3 +313,172 @@ def test_box_bound_is_a_lower_bound_of_the_piece_distance():
             assert bound <= true + 1e-9
             tight += bound > 0.9 * true > 0.0
     assert tight > 0
+
+
+# -- robots to their own goals (PcdController) -----------------------------------
+
+
+def _goal_team(n: int = 12, law: dict | None = None, avoidance: dict | None = None) -> dict:
+    data = scaling._ring("ddr", n, 1.0)
+    data.pop("graph")
+    rng = np.random.default_rng(1)
+    for agent in data["agents"]:
+        agent.pop("cooperative")
+        goal = (np.array(agent["initial"]["q"][:2]) * -0.5 + rng.normal(0, 0.3, 2)).tolist()
+        agent["controller"] = {
+            "type": "pcd_ida_pbc",
+            "goal": {"s": goal},
+            "Q_s": float(rng.uniform(0.5, 2.0)),
+            "Q_r": 0.2,
+            "reduced_damping": [8.0, 3.0],
+            **(law or {}),
+        }
+    if avoidance is None:
+        data.pop("avoidance")
+    else:
+        data["avoidance"].update(avoidance)
+    return data
+
+
+GOAL_VARIANTS = {
+    "orientation free + APF rotated + gyroscopic": ({}, {"gyroscopic": 1.0}),
+    "heading goal r*": ({"goal": None, "Q_r_goal": 2.0}, None),
+    "stall escape": ({"stall_escape": {"velocity_threshold": 0.5, "abeam_threshold": 0.3}}, None),
+}
+
+
+def _goal_fixture(name: str, n: int = 12):
+    law, avoidance = copy.deepcopy(GOAL_VARIANTS[name])
+    data = _goal_team(n, law, avoidance)
+    if "goal" in law:
+        for agent in data["agents"]:
+            agent["controller"]["goal"] = {
+                "s": agent["controller"].get("goal_s", [1.0, 1.0]),
+                "r": [0.3],
+            }
+    scenario = scenario_from_dict(data)
+    return scenario, _Team(scenario.agents, scenario.options, scenario.avoidance, None)
+
+
+def _per_agent_modes(group, modes):
+    from nhpbc.controllers.pcd_controller import HOLD, REAIM, PcdMode
+    from nhpbc.potentials.quadratic_potential import QuadraticPotential
+
+    out = []
+    for j, c in enumerate(group.controllers):
+        branch = int(modes.branch[j])
+        if branch == HOLD:
+            out.append([PcdMode(HOLD, c._hold)])
+        elif branch == REAIM:
+            aim = np.array([modes.aim[j]])
+            out.append([PcdMode(REAIM, QuadraticPotential(c.Q_aim, aim, range(2, 3), 3), aim)])
+        else:
+            out.append([PcdMode(1, c.potential)])
+    return out
+
+
+@pytest.mark.parametrize("name", list(GOAL_VARIANTS))
+def test_goal_group_equals_the_per_agent_path(name):
+    from nhpbc.simulation.batch import GoalModes, WheeledGoalGroup
+
+    scenario, team = _goal_fixture(name)
+    group = team.build_groups("always")[0]
+    assert isinstance(group, WheeledGoalGroup) and len(group) == 12
+    single = team.build_groups("never")
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        x = _random_state(team, rng, spread=0.5)
+        branch = np.ones(len(group), dtype=np.int64)
+        if "r*" in name:
+            branch = rng.choice([1, 2], len(group))
+        if "escape" in name:
+            branch = rng.choice([1, 3], len(group))
+        modes = GoalModes(branch, np.where(branch == 3, rng.uniform(-3, 3, len(group)), np.nan))
+        s_batch = group.evaluate(x)
+        s_single = [g.evaluate(x) for g in single]
+        if team.avoidance is not None:
+            team.batched = set()
+            team.sense_groups(single, s_single, 0.0, 0.0)
+        per_agent = _per_agent_modes(group, modes)
+        tau_b = group.inputs(s_batch, modes, None, 0.0)
+        tau_s = np.vstack(
+            [g.inputs(s, m, None, 0.0) for g, s, m in zip(single, s_single, per_agent, strict=True)]
+        )
+        scale = max(1.0, float(np.max(np.abs(tau_s))))
+        np.testing.assert_allclose(tau_b, tau_s, rtol=0, atol=1e-12 * scale)
+        H_b, V_b = group.energies(s_batch, modes)
+        for j, (g, s, m) in enumerate(zip(single, s_single, per_agent, strict=True)):
+            H, V = g.energies(s, m)
+            assert H_b[j] == pytest.approx(H[0], rel=1e-12, abs=1e-12)
+            assert V_b[j] == pytest.approx(V[0], rel=1e-12, abs=1e-12)
+            assert np.array_equal(group.branch_codes(modes)[j : j + 1], g.branch_codes(m))
+        guards = group._guards(s_batch, modes)
+        for j, (g, s, m) in enumerate(zip(single, s_single, per_agent, strict=True)):
+            np.testing.assert_allclose(guards[j], g.guards(0.0, s, m[0], None), atol=1e-12)
+
+
+def test_goal_group_run_equals_the_per_agent_run_through_its_switches():
+    results = {}
+    for batch in ("never", "always"):
+        scenario, _ = _goal_fixture("stall escape", n=16)
+        options = dataclasses.replace(scenario.options, batch=batch, duration=1.0)
+        results[batch] = simulate(scenario.agents, options)
+    a, b = results["never"], results["always"]
+    assert [(e.time, e.agent, e.guard) for e in b.events] == [
+        (e.time, e.agent, e.guard) for e in a.events
+    ]
+    assert any(e.guard == "stall" for e in a.events)  # the re-aim branch was exercised
+    for name in a.agents:
+        for key in ("q", "tau", "H_d", "branch"):
+            np.testing.assert_allclose(
+                getattr(b.agents[name], key), getattr(a.agents[name], key), atol=1e-9
+            )
+
+
+def test_pooled_bases_beside_arms_sense_as_the_per_agent_path():
+    from nhpbc.io import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "paper_heterogeneous.yaml")
+    avoidance = scenario.avoidance
+    pool, others = avoidance._pool, avoidance._others
+    assert pool is not None and others  # two wheeled bases pooled, two arms not
+    rng = np.random.default_rng(2)
+    seen = 0
+    for trial in range(30):
+        qs = [
+            np.array(a.q0) + rng.normal(0, 0.3 if trial else 0.0, a.q0.size)
+            for a in scenario.agents
+        ]
+        qdots = [rng.normal(0, 0.5, a.q0.size) for a in scenario.agents]
+        pooled = {(c.a, c.b): c.distance for c in avoidance.sense(qs, qdots, 0.5)}
+        avoidance._pool, avoidance._others = None, list(range(len(qs)))
+        single = {(c.a, c.b): c.distance for c in avoidance.sense(qs, qdots, 0.5)}
+        avoidance._pool, avoidance._others = pool, others
+        assert pooled.keys() == single.keys()
+        for key, distance in single.items():
+            assert pooled[key] == pytest.approx(distance, abs=1e-11)
+        seen += len(single)
+    assert seen > 0
+
+
+def test_underactuated_agents_are_batched_in_sampled_runs():
+    from nhpbc.io import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / "valk2018_pendulums.yaml")
+    runs = {}
+    for batch in ("never", "always"):
+        s = load_scenario(ROOT / "scenarios" / "valk2018_pendulums.yaml")
+        options = SimulationOptions(2.0, control_rate=200.0, substeps=2, batch=batch)
+        team = _Team(s.agents, options, s.avoidance, s.graph)
+        kinds = {type(g).__name__ for g in team.build_groups(batch)}
+        if batch == "always":
+            assert "UnderactuatedGroup" in kinds
+        runs[batch] = simulate(s.agents, options, graph=s.graph, avoidance=s.avoidance)
+    a, b = runs["never"], runs["always"]
+    assert a.failure is None and b.failure is None
+    for name in a.agents:
+        for key in ("q", "tau", "H_d", "matching_residual"):
+            np.testing.assert_allclose(
+                getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-9
+            )
+    assert scenario.graph is not None

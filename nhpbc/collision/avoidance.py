@@ -291,11 +291,13 @@ class Avoidance:
                 continue
             piece_gaps = gaps.get(int(m))
             poses = None
-            if piece_gaps is not None:
-                assert pool is not None
-                poses = (pool.poses(int(pool.row[a])), pool.poses(int(pool.row[b])))
-                self.geometries[a].update(qs[a])
-                self.geometries[b].update(qs[b])
+            if pool is not None:
+                # Pooled bases' own geometry objects are placed only when needed.
+                for i in (a, b):
+                    if pool.row[i] >= 0:
+                        self.geometries[i].update(qs[i])
+                if piece_gaps is not None:
+                    poses = (pool.poses(int(pool.row[a])), pool.poses(int(pool.row[b])))
             contact = self._closest(a, b, float(cutoffs[m]), qdots, piece_gaps, poses)
             if contact is not None:
                 contacts.append(contact)

@@ -198,10 +198,16 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
             atol=spec.integrator.atol,
             method=spec.integrator.method,
             substeps=spec.integrator.substeps,
+            batch=spec.integrator.batch,
         )
     except ConfigurationError as error:
         # SimulationOptions names its arguments; all but substeps are top-level keys.
-        raise renamed(error, {"substeps": "integrator.substeps"}.get(error.field)) from None
+        raise renamed(
+            error,
+            {"substeps": "integrator.substeps", "integrator.batch": "integrator.batch"}.get(
+                error.field
+            ),
+        ) from None
     if spec.control_rate is not None:
         steps = spec.duration * spec.control_rate
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):

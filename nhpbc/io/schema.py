@@ -390,6 +390,12 @@ class IntegratorSpec(_Strict):
     rtol: float = Field(1e-9, gt=0)
     atol: float = Field(1e-11, gt=0)
     substeps: int = Field(1, ge=1, description="RK4 steps per sample period in sampled mode")
+    batch: Literal["auto", "always", "never"] = Field(
+        "auto",
+        description="sampled mode: step agents of one batchable model and law as one group "
+        "(auto: groups of 16 or more; always: of 2 or more; never: every agent alone); "
+        "results agree to round-off",
+    )
 
 
 class TolerancesSpec(_Strict):
@@ -540,7 +546,12 @@ class ScenarioSpec(_Strict):
     control_rate: float | None = Field(
         None, gt=0, description="sample rate of the ZOH controller [Hz]; null = continuous"
     )
-    log_rate: float = Field(100.0, gt=0, description="rate of logged samples [Hz]")
+    log_rate: float | None = Field(
+        None,
+        gt=0,
+        description="rate of logged samples [Hz] (default: the control rate, 100 Hz in "
+        "continuous mode; 30 Hz for teams of more than 100 agents)",
+    )
     integrator: IntegratorSpec = Field(default_factory=IntegratorSpec)
     tolerances: TolerancesSpec = Field(default_factory=TolerancesSpec)
     agents: list[AgentSpec] = Field(min_length=1)

@@ -205,7 +205,8 @@ class _Team:
         Groups are ordered by their first member; every agent is in exactly one.
         """
         from .arm_group import ArmGroup
-        from .batch import WheeledTeamGroup
+        from .batch import WheeledGoalGroup, WheeledTeamGroup
+        from .underactuated_group import UnderactuatedGroup
 
         offsets = [sq.start for sq, _ in self.slices]
         kinds: dict[tuple[Any, ...], list[int]] = {}
@@ -213,8 +214,15 @@ class _Team:
             for i, agent in enumerate(self.agents):
                 if WheeledTeamGroup.accepts(agent) and i in self.cooperative:
                     key: tuple[Any, ...] = (WheeledTeamGroup, _batch_signature(agent))
+                elif WheeledGoalGroup.accepts(agent) and not (
+                    agent.controller.stall_escape is not None and self._reacts(i)  # type: ignore[attr-defined]
+                ):
+                    # A re-aiming robot's guards re-sense the others at its own q: per agent.
+                    key = (WheeledGoalGroup, _batch_signature(agent))
                 elif ArmGroup.accepts(agent) and not self._reacts(i):
                     key = (ArmGroup, agent.model.n)
+                elif UnderactuatedGroup.accepts(agent) and not self._reacts(i):
+                    key = (UnderactuatedGroup, (type(agent.model), agent.model.n))
                 else:
                     continue
                 kinds.setdefault(key, []).append(i)
@@ -391,7 +399,9 @@ class _Team:
         taus = []
         for i, agent in enumerate(self.agents):
             controller = agent.controller
-            if i in self.cooperative:
+            if states[i] is None:  # logged elsewhere (see _assemble)
+                taus.append(None)
+            elif i in self.cooperative:
                 local = {name: z[name] for name in controller.neighbours}  # type: ignore[attr-defined]
                 taus.append(controller.compute_input(states[i], modes[i], local))  # type: ignore[call-arg]
             else:
@@ -487,7 +497,8 @@ class _Team:
 
 def _batch_signature(agent: Agent) -> tuple[Any, ...]:
     """What agents must share to be batched together: model class, actuation, damping kind."""
-    model, law = agent.model, agent.controller.law  # type: ignore[attr-defined]
+    model = agent.model
+    law = getattr(agent.controller, "law", agent.controller)
     actuation = getattr(model, "actuation", "differential")
     return (type(model), actuation, law.B is None)
 
@@ -934,6 +945,43 @@ def _avoidance_log(
     )
 
 
+def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str, Array]]:
+    """Logs of the agents a batched group can evaluate, every sample at once.
+
+    The rows of one agent are the members of a group (same law, one state
+    per sample, each with its own mode): τ, H_d, V_d and the rest in one
+    evaluation instead of one per sample. Agents in a team or with
+    avoidance keep the per-sample path (their law needs others' states).
+    """
+    from .batch import GoalModes, WheeledGoalGroup
+
+    out: dict[int, dict[str, Array]] = {}
+    rows = len(samples)
+    for i, agent in enumerate(team.agents):
+        if not WheeledGoalGroup.accepts(agent) or rows == 0:
+            continue
+        sq, sp = team.slices[i]
+        width = agent.model.n + agent.model.n - agent.model.k
+        X = np.concatenate([np.concatenate([x[sq], x[sp]]) for _, x, _, _ in samples])
+        group = WheeledGoalGroup([agent] * rows, [i] * rows, np.arange(rows) * width)
+        state = group.evaluate(X)
+        modes = GoalModes.of([s[2][i] for s in samples])
+        tau = group.inputs(state, modes, None, 0.0)
+        H_d, V_d = group.energies(state, modes)
+        out[i] = {
+            "q": state.q,
+            "nu": state.nu,
+            "p_t": state.p_t,
+            "p": group.momenta(state),
+            "tau": tau,
+            "H_d": H_d,
+            "V_d": V_d,
+            "branch": group.branch_codes(modes),
+            "residual": group.residuals(state),
+        }
+    return out
+
+
 def _assemble(
     team: _Team, samples: list[_Sample], events: list[SwitchEvent], graph: Any = None
 ) -> SimulationResult:
@@ -970,8 +1018,14 @@ def _assemble(
     avoidance = team.avoidance
     min_distance = np.full(rows, np.inf)
     pair_logs: dict[tuple[int, int], Array] = {}
+    # Agents whose law a batched group evaluates: all their rows at once.
+    batched = {} if avoidance is not None else _log_rows_batched(team, samples)
+    for i, block in batched.items():
+        for key, values in block.items():
+            arrays[i][key][:] = values
+        arrays[i]["segment"][:] = [s[3][i] for s in samples]
     for row, (t_row, x, modes, segs) in enumerate(samples):
-        states = [team.reduce(i, x) for i in range(len(team.agents))]
+        states = [None if i in batched else team.reduce(i, x) for i in range(len(team.agents))]
         # Log distances a little beyond the fields' reach: the closest
         # approach is then known even when no field acted.
         margin = avoidance.report_distance if avoidance is not None else 0.0
@@ -982,6 +1036,8 @@ def _assemble(
                 min_distance[row] = min(min_distance[row], c.distance)
         z_now: dict[str, Array] = {}
         for i, agent in enumerate(team.agents):
+            if i in batched:
+                continue
             model, controller, log, state, mode = (
                 agent.model,
                 agent.controller,
