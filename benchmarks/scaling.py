@@ -1,15 +1,21 @@
-"""Speed at team scale (issue: batched evaluation): wall time per simulated second vs N.
+"""Speed at team scale (issue 7): wall time per simulated second against N.
 
 Rings of N differential drives (urdf/diff_drive, so that avoidance has real
-geometry) with ring consensus and APF avoidance at 100 Hz sampled control,
-N = 1, 10, 100, 1000; rings of N arm3 manipulators with ring consensus at
-100 Hz, N = 1, 10, 100. Each run is short (the horizon shrinks with N so the
-benchmark finishes); the cost per simulated second is what is compared. Peak
-memory is the process's maximum resident set size after each run. Writes
-benchmarks/results/scaling.json and benchmarks/results/scaling.png.
+geometry) in formation with APF avoidance at 100 Hz sampled control,
+N = 1, 10, 100, 1000, and rings of N arm3 manipulators at 100 Hz,
+N = 1, 10, 100 (see :func:`_ring`). Every run is a fresh interpreter, with
+its own peak memory (maximum resident set size). Also measured:
+
+- the per-agent path (``batch: never``) beside the batched one;
+- the batched engine alone with the same logging at every N (30 Hz,
+  distances within the fields' reach), for the growth exponent;
+- a 1000-robot, 60 s run with the default logs (memory target);
+- profiles of the 1000-robot and 100-arm runs: where the time goes.
 
 Targets (issue): 1000 wheeled robots and 100 arms ≥ 1× real time on one
-core; growth exponent ≤ 1.15 from N = 10 to 1000.
+core; growth exponent ≤ 1.15 from N = 10 to 1000; the 1000-agent 60 s run
+under 1 GiB. Writes benchmarks/results/scaling.json and scaling.png
+(about 8 minutes on the 2-core machine).
 """
 
 from __future__ import annotations
@@ -135,9 +141,18 @@ def _ring(kind: str, n: int, duration: float) -> dict:
     return data
 
 
-def _measure(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
-    """One run in this process: wall time, real-time factor, what happened."""
-    scenario = scenario_from_dict(_ring(kind, n, duration))
+def _measure(kind: str, n: int, duration: float, batch: str = "auto", same: bool = False) -> dict:
+    """One run in this process: wall time, real-time factor, what happened.
+
+    ``same``: the same logging for every N (30 Hz, distances within the
+    fields' reach only), so that the cost per agent compares across N.
+    """
+    data = _ring(kind, n, duration)
+    if same:
+        data["log_rate"] = 30
+        if "avoidance" in data:
+            data["avoidance"]["report_distance"] = 0.0
+    scenario = scenario_from_dict(data)
     options = dataclasses.replace(scenario.options, batch=batch)
     start = time.perf_counter()
     result = simulate(scenario.agents, options, graph=scenario.graph, avoidance=scenario.avoidance)
@@ -146,6 +161,7 @@ def _measure(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
     row = {
         "agents": n,
         "batch": batch,
+        "logging": "30 Hz, distances within reach" if same else "defaults",
         "simulated_s": simulated,
         "wall_s": wall,
         "wall_per_simulated_s": wall / simulated,
@@ -164,10 +180,10 @@ def _measure(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
     return row
 
 
-def _isolated(kind: str, n: int, duration: float, batch: str = "auto") -> dict:
+def _isolated(kind: str, n: int, duration: float, batch: str = "auto", same: bool = False) -> dict:
     """:func:`_measure` in a fresh interpreter (its own peak memory, nothing cached)."""
     output = subprocess.run(
-        [sys.executable, __file__, "--one", kind, str(n), str(duration), batch],
+        [sys.executable, __file__, "--one", kind, str(n), str(duration), batch, str(int(same))],
         check=True,
         capture_output=True,
         text=True,
@@ -228,12 +244,16 @@ def main() -> dict:
         _isolated("ddr", n, d, "never") for n, d in ((10, 5.0), (100, 1.0), (1000, 0.2))
     ] + [_isolated("arm", n, d, "never") for n, d in ((10, 5.0), (100, 1.0))]
     memory = _isolated("ddr", 1000, 60.0)
+    # The batched engine alone, with the same logging at every N.
+    same = [_isolated("ddr", n, d, "always", True) for n, d in ((10, 5.0), (100, 5.0), (1000, 5.0))]
     results = {
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version()},
         "ddr_ring_apf_100hz": ddr,
         "arm3_ring_100hz": arms,
         "per_agent_path_for_comparison": per_agent,
         "memory_1000_ddr_60s": memory,
+        "ddr_batched_same_logging": same,
+        "ddr_batched_same_logging_exponent_10_to_1000": _exponent(same, 10, 1000),
         "ddr_growth_exponent_10_to_1000": _exponent(ddr, 10, 1000),
         "ddr_growth_exponent_100_to_1000": _exponent(ddr, 100, 1000),
         "arm3_growth_exponent_10_to_100": _exponent(arms, 10, 100),
@@ -243,15 +263,28 @@ def main() -> dict:
     results["targets"] = {
         "ddr_1000_realtime": ddr[-1]["realtime_factor"] >= 1.0,
         "arm3_100_realtime": arms[-1]["realtime_factor"] >= 1.0,
-        "growth_exponent_le_1.15": results["ddr_growth_exponent_10_to_1000"] <= 1.15,
+        "growth_exponent_le_1.15": results["ddr_growth_exponent_10_to_1000"] <= 1.15
+        and results["ddr_batched_same_logging_exponent_10_to_1000"] <= 1.15,
         "memory_1000_agents_60s_below_1GiB": memory["peak_rss_mib"] < 1024.0,
     }
+    plot(results)
+    return results
+
+
+def plot(results: dict) -> None:
+    """scaling.png from the numbers (``--plot`` redraws it from scaling.json)."""
     fig, ax = plt.subplots(figsize=(5.8, 4.0))
+    per_agent = results["per_agent_path_for_comparison"]
     for rows, label, style in (
-        (ddr, "differential drives, ring + APF (batched)", "o-"),
-        (arms, "arm3, ring (batched)", "s-"),
-        (per_agent[:3], "differential drives, per-agent path", "o:"),
-        (per_agent[3:], "arm3, per-agent path", "s:"),
+        (results["ddr_ring_apf_100hz"], "differential drives, ring + APF (batch: auto)", "o-"),
+        (results["arm3_ring_100hz"], "arm3, ring (batch: auto)", "s-"),
+        (
+            [r for r in per_agent if "closest_approach_m" in r],
+            "differential drives, per-agent path",
+            "o:",
+        ),
+        ([r for r in per_agent if "closest_approach_m" not in r], "arm3, per-agent path", "s:"),
+        (results["ddr_batched_same_logging"], "differential drives, batched, 30 Hz logs", "^-"),
     ):
         ax.loglog(
             [r["agents"] for r in rows],
@@ -267,13 +300,17 @@ def main() -> dict:
     fig.tight_layout()
     fig.savefig(ROOT / "benchmarks" / "results" / "scaling.png", dpi=120)
     plt.close(fig)
-    return results
 
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--one":
         kind, n, duration = sys.argv[2], int(sys.argv[3]), float(sys.argv[4])
-        print(json.dumps(_measure(kind, n, duration, sys.argv[5] if len(sys.argv) > 5 else "auto")))
+        batch = sys.argv[5] if len(sys.argv) > 5 else "auto"
+        same = len(sys.argv) > 6 and sys.argv[6] == "1"
+        print(json.dumps(_measure(kind, n, duration, batch, same)))
+        sys.exit(0)
+    if len(sys.argv) > 1 and sys.argv[1] == "--plot":
+        plot(json.loads((ROOT / "benchmarks" / "results" / "scaling.json").read_text()))
         sys.exit(0)
     numbers = main()
     out = ROOT / "benchmarks" / "results" / "scaling.json"
