@@ -139,3 +139,24 @@ def test_plot_never_simulates_and_redraws_every_figure(tmp_path, monkeypatch):
         assert main(["plot", str(out), "--format", fmt]) == 0
         redrawn = sorted(p.stem for p in (out / "figures").glob(f"*.{fmt}"))
         assert redrawn == sorted(name.removesuffix(".png") for name in written)
+
+
+def test_a_large_team_runs_from_the_command_line_with_every_figure(tmp_path):
+    """More agents than a legend names (13 arms in 3-D, 20 batched robots): no traceback."""
+    import sys
+
+    import yaml
+
+    sys.path.insert(0, str(SCENARIOS.parent / "benchmarks"))
+    import scaling
+
+    for kind, count in (("arm", 13), ("ddr", 20)):
+        path = tmp_path / f"{kind}.yaml"
+        path.write_text(yaml.safe_dump(scaling._ring(kind, count, 0.3)))
+        out = tmp_path / kind
+        code = main(["run", str(path), "-o", str(out), "--quiet", "--no-scene"])
+        assert code in (0, 1)  # 0.3 s is too short for consensus: unfinished is honest
+        figures = {p.name for p in (out / "figures").iterdir()}
+        assert {"trajectories.png", "trajectories_3d.png", "consensus.png"} <= figures
+        summary = json.loads((out / "summary.json").read_text())
+        assert len(summary["agents"]) == count

@@ -348,3 +348,22 @@ def test_cart_pendulum_conventions():
     pin.framesForwardKinematics(model, data, np.array([x, phi]))
     bob = data.oMf[model.getFrameId("bob")].translation
     np.testing.assert_allclose(bob, [x + L * np.sin(phi), 0.0, pivot + L * np.cos(phi)], atol=1e-15)
+
+
+def test_loading_a_robot_twice_gives_independent_copies(tmp_path):
+    """The URDF cache hands out copies: changing one robot leaves the next load alone."""
+    import shutil
+
+    from nhpbc.robots import load_robot
+
+    source = tmp_path / "arm3.urdf"
+    shutil.copy(URDF_DIR / "arm3" / "arm3.urdf", source)
+    first = load_robot(str(source))
+    first.model.armature[:] = 7.0
+    second = load_robot(str(source))
+    assert not np.any(second.model.armature == 7.0)
+    assert second.model is not first.model
+    # An edited file is parsed again (the cache keys on modification time and size).
+    text = source.read_text().replace('name="arm3"', 'name="arm3_edited"', 1)
+    source.write_text(text)
+    assert load_robot(str(source)).name == "arm3_edited"

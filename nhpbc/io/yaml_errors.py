@@ -32,7 +32,12 @@ DISCRIMINATOR_TAGS = (
 )
 
 
-class UniqueKeyLoader(yaml.SafeLoader):
+#: libyaml's parser when PyYAML was built with it (several times faster on
+#: large teams), else the pure-Python one; both report line and column.
+_SafeLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class UniqueKeyLoader(_SafeLoader):  # type: ignore[misc, valid-type]
     """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:

@@ -79,6 +79,10 @@ class DifferentialDriveModel(RollingModel):
         self._me = par.mass * par.com_lateral_offset
         self._constant_mass = self._md == 0.0 and self._me == 0.0
 
+    def pcd_signature(self) -> str:
+        """The physical parameters (they fix A and M)."""
+        return repr(self.parameters)
+
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """M(θ) for a centre of mass at (d, e) in the body frame."""
         par = self.parameters

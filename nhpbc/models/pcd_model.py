@@ -18,12 +18,17 @@ verifies all of these numerically.
 from __future__ import annotations
 
 from abc import abstractmethod
+from collections.abc import Hashable
 
 import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import NotInPcdClass
 from .model import Array, ConstrainedModel, complex_step_jacobian
+
+
+#: Signatures of models that passed :meth:`PcdModel.check_pcd_class`.
+_CHECKED: set[Hashable] = set()
 
 
 class PcdModel(ConstrainedModel):
@@ -113,9 +118,26 @@ class PcdModel(ConstrainedModel):
         s; A_s has full column rank; D_s^T A_s = 0 and D_s has full rank;
         M does not change with s; M_sr^T D_s = 0.
 
+        A model that has passed once is not checked again: a team of a
+        thousand copies of one robot is checked once (see
+        :meth:`pcd_signature`).
+
         Raises:
             NotInPcdClass: naming the assumption that fails.
         """
+        signature = self.pcd_signature()
+        key = None if signature is None else (type(self), signature, samples, seed, tol)
+        if key is not None and key in _CHECKED:
+            return
+        self._check_pcd_class(field, samples, seed, tol)
+        if key is not None:
+            _CHECKED.add(key)
+
+    def pcd_signature(self) -> Hashable | None:
+        """What determines this model's A(q) and M(q), hashable; None: check every instance."""
+        return None
+
+    def _check_pcd_class(self, field: str, samples: int, seed: int, tol: float) -> None:
         rng = np.random.default_rng(seed)
         n_s = self.n_s
         for _ in range(samples):

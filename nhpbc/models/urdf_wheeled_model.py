@@ -215,6 +215,10 @@ class UrdfWheeledModel(PcdModel):
         m, d, e = body.mass, body.com_offset, body.com_lateral_offset
         self._M_body = np.array([[m, 0.0, -m * e], [0.0, m, m * d], [-m * e, m * d, body.inertia]])
 
+    def pcd_signature(self) -> tuple[str, ...]:
+        """The declared A_s, the free coordinate's name, the body and the actuation."""
+        return (str(self.A_s), self._r_name, repr(self.body), self.actuation)
+
     # -- inertia: the body inertia rotated into world coordinates -------------
 
     @staticmethod

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import tempfile
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -234,6 +235,24 @@ def load_robot(
         label = text
     if share is not None:
         dirs.append(str(share))
+    # A team of many copies of one robot parses its URDF once: the loaded
+    # models are cached by file (and its modification time and size), locked
+    # joints and package folders, and every call gets its own copies.
+    if label == "<string>":
+        key: tuple[Any, ...] = (text, repr(locked_joints), tuple(dirs))
+    else:
+        stat = path.stat()
+        key = (
+            str(path.resolve()),
+            stat.st_mtime_ns,
+            stat.st_size,
+            repr(locked_joints),
+            tuple(dirs),
+        )
+    cached = _LOADED.get(key)
+    if cached is not None:
+        _LOADED.move_to_end(key)
+        return _copy(cached, label, path)
     _validate_urdf(path, field)
     try:
         model = pin.buildModelFromUrdf(str(path))
@@ -251,7 +270,7 @@ def load_robot(
             q_ref[model.idx_qs[joint]] = value
         ids = [model.getJointId(name) for name in locked]
         model, (collision, visual) = pin.buildReducedModel(model, [collision, visual], ids, q_ref)
-    return RobotDescription(
+    robot = RobotDescription(
         name=str(model.name),
         model=model,
         collision_model=collision,
@@ -260,6 +279,29 @@ def load_robot(
         urdf_path=path,
         package_dirs=dirs,
         locked_joints=locked,
+    )
+    _LOADED[key] = robot
+    if len(_LOADED) > _CACHE_SIZE:
+        _LOADED.popitem(last=False)
+    return _copy(robot, label, path)
+
+
+#: Robots loaded so far (pristine: callers get copies), least recently used first.
+_LOADED: OrderedDict[tuple[Any, ...], RobotDescription] = OrderedDict()
+_CACHE_SIZE = 64
+
+
+def _copy(robot: RobotDescription, label: str, path: Path) -> RobotDescription:
+    """A robot of its own: Pinocchio's model and geometry copied (deep, cheap)."""
+    return RobotDescription(
+        name=robot.name,
+        model=robot.model.copy(),
+        collision_model=robot.collision_model.copy(),
+        visual_model=robot.visual_model.copy(),
+        source=label,
+        urdf_path=path,
+        package_dirs=list(robot.package_dirs),
+        locked_joints=dict(robot.locked_joints),
     )
 
 

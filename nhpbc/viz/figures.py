@@ -43,7 +43,9 @@ def _agent_legend(ax, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
     if len(handles) <= _MAX_LEGEND:
         ax.legend(*args, **kwargs)
     else:
-        ax.text(0.01, 0.98, f"{len(handles)} curves", transform=ax.transAxes, va="top", fontsize=7)
+        # 3-D axes place text in data space with ``text``; ``text2D`` is the axes-space one.
+        text = getattr(ax, "text2D", ax.text)
+        text(0.01, 0.98, f"{len(handles)} curves", transform=ax.transAxes, va="top", fontsize=7)
 
 
 def _ordered_names(arrays: Mapping[str, np.ndarray], order: Sequence[str] | None) -> list[str]:
