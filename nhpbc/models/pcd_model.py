@@ -26,7 +26,6 @@ import numpy.typing as npt
 from ..exceptions import NotInPcdClass
 from .model import Array, ConstrainedModel, complex_step_jacobian
 
-
 #: Signatures of models that passed :meth:`PcdModel.check_pcd_class`.
 _CHECKED: set[Hashable] = set()
 
