@@ -269,3 +269,23 @@ def test_dropping_Y_changes_the_trajectory():
     with_y = solve_ivp(rhs, (0, 5), x0, args=(True,), rtol=1e-10, atol=1e-12)
     without_y = solve_ivp(rhs, (0, 5), x0, args=(False,), rtol=1e-10, atol=1e-12)
     assert np.max(np.abs(with_y.y[:3, -1] - without_y.y[:3, -1])) > 0.05
+
+
+@pytest.mark.parametrize("d, e", [(0.0, 0.0), (0.12, 0.0), (0.1, -0.05)])
+def test_differential_drive_closed_form_reduce_matches_the_generic_construction(d, e):
+    from nhpbc.models.differential_drive import DifferentialDriveModel, DifferentialDriveParameters
+    from nhpbc.models.model import ConstrainedModel
+
+    model = DifferentialDriveModel(
+        DifferentialDriveParameters(mass=2.0, inertia=0.7, com_offset=d, com_lateral_offset=e)
+    )
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q = rng.uniform(-4, 4, 3)
+        p_t = rng.normal(0, 2, 2)
+        fast = model.reduce(q, p_t)
+        generic = ConstrainedModel.reduce(model, q, p_t)
+        for name in fast._fields:
+            np.testing.assert_allclose(
+                getattr(fast, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
+            )

@@ -14,6 +14,7 @@ is still simulated exactly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy.typing as npt
 
 from ..checks import check_positive
 from ..exceptions import ConfigurationError
-from .model import Array
+from .model import Array, ReducedState
 from .rolling import RollingModel
 
 
@@ -108,6 +109,37 @@ class DifferentialDriveModel(RollingModel):
         if self._constant_mass:
             return np.zeros(3)
         return super()._velocity_quadratic(q, qdot)
+
+    def reduce(self, q: Array, p_t: Array) -> ReducedState:
+        """The reduced model in closed form (docs/theory.md §11).
+
+        M̃ = [[m, -m e], [-m e, I₀]] is constant, so ∂H̃/∂q = 0 at fixed p̃;
+        Y = m d ω [[0, 1], [-1, 0]]; F̃ = [[1, 1], [b, -b]] / R_w. A test checks
+        it against the generic construction of the base class.
+        """
+        par = self.parameters
+        c, s = math.cos(q[2]), math.sin(q[2])
+        m, md, me, inertia = par.mass, self._md, self._me, par.inertia
+        det = m * inertia - me * me
+        v = (inertia * p_t[0] + me * p_t[1]) / det
+        w = (me * p_t[0] + m * p_t[1]) / det
+        m13, m23 = -(md * s + me * c), md * c - me * s
+        b, R = par.half_track, par.wheel_radius
+        zero = np.zeros(3)
+        return ReducedState(
+            q=q,
+            p_t=p_t,
+            S=np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]]),
+            M=np.array([[m, 0.0, m13], [0.0, m, m23], [m13, m23, inertia]]),
+            M_t=np.array([[m, -me], [-me, inertia]]),
+            F_t=np.array([[1.0 / R, 1.0 / R], [b / R, -b / R]]),
+            nu=np.array([v, w]),
+            qdot=np.array([c * v, s * v, w]),
+            p=np.array([v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia]),
+            Y=np.array([[0.0, md * w], [-md * w, 0.0]]),
+            dH_dq=zero,
+            dV_dq=zero.copy(),
+        )
 
     def input_matrix(self, q: Array) -> Array:
         """F(θ) = (1/R_w) [[cos θ, cos θ], [sin θ, sin θ], [b, -b]]."""
