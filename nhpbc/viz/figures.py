@@ -5,6 +5,13 @@ and headings; q(t), p(t), τ(t) and H_d(t) per agent; and, for runs with
 several agents, a side-by-side comparison (the paper's proposed vs PBSC).
 Figures are drawn from the saved arrays only, so they can be redrawn from
 ``trajectory.npz`` without simulating again.
+
+Teams of up to ``_MAX_LEGEND`` agents get one artist per curve and a legend
+naming them. Larger teams (hundreds or thousands of robots) get one
+collection per panel instead (curves, start and end markers, headings,
+influence circles), in the same colours, and a count in place of the
+legend, so that the cost of a figure does not grow with one matplotlib
+artist per agent.
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 _STYLE = {
     "figure.dpi": 110,
@@ -33,8 +42,75 @@ _STYLE = {
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
-#: Above this many agents, figures name them in the title instead of a legend.
+#: Above this many agents (or edges), figures draw them as collections with a count in
+#: place of a legend naming them.
 _MAX_LEGEND = 12
+
+
+def _many(count: int) -> bool:
+    """Whether ``count`` curves are drawn as one collection and counted, not named."""
+    return count > _MAX_LEGEND
+
+
+def _color(index: int) -> str:
+    """The colour of the agent at ``index`` (the palette cycles)."""
+    return _COLORS[index % len(_COLORS)]
+
+
+def _count_text(ax, count: int, noun: str) -> None:  # type: ignore[no-untyped-def]
+    """Write ``<count> <noun>`` in the upper left corner of ``ax`` (instead of a legend)."""
+    # 3-D axes place text in data space with ``text``; ``text2D`` is the axes-space one.
+    text = getattr(ax, "text2D", ax.text)
+    text(0.01, 0.98, f"{count} {noun}", transform=ax.transAxes, va="top", fontsize=7)
+
+
+def _add_curves(ax, segments: list[np.ndarray], colors: Sequence[str], **kwargs: Any) -> None:  # type: ignore[no-untyped-def]
+    """Add the curves ``segments`` (arrays of (x, y) rows) to ``ax`` as one LineCollection.
+
+    The data limits follow the curves, as they would for ``ax.plot``.
+    """
+    if not segments:
+        return
+    ax.add_collection(LineCollection(segments, colors=list(colors), **kwargs), autolim=True)
+    ax.autoscale_view()
+
+
+def _add_rules(
+    ax,  # type: ignore[no-untyped-def]
+    values: Sequence[float],
+    colors: Sequence[str],
+    vertical: bool,
+    **kwargs: Any,
+) -> None:
+    """Lines across the whole axes at ``values``: one collection of ``axvline``/``axhline``.
+
+    Args:
+        ax: the axes.
+        values: x of vertical lines, or y of horizontal ones (data coordinates).
+        colors: one colour per line.
+        vertical: vertical lines (``axvline``) or horizontal ones (``axhline``).
+        **kwargs: passed to the LineCollection (linestyles, linewidths).
+    """
+    if not len(values):
+        return
+    values = np.asarray(values, dtype=float)
+    ends = np.zeros(len(values))
+    if vertical:
+        segments = np.stack(
+            [np.column_stack([values, ends]), np.column_stack([values, ends + 1.0])], axis=1
+        )
+        transform = ax.get_xaxis_transform()
+    else:
+        segments = np.stack(
+            [np.column_stack([ends, values]), np.column_stack([ends + 1.0, values])], axis=1
+        )
+        transform = ax.get_yaxis_transform()
+    rules = LineCollection(list(segments), colors=list(colors), transform=transform, **kwargs)
+    ax.add_collection(rules, autolim=False)
+    # Like axvline/axhline: the lines' positions count for the data limits, along one axis.
+    points = np.column_stack([values, values])
+    ax.update_datalim(points, updatex=vertical, updatey=not vertical)
+    ax.autoscale_view()
 
 
 def _agent_legend(ax, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
@@ -56,7 +132,8 @@ def _ordered_names(arrays: Mapping[str, np.ndarray], order: Sequence[str] | None
             if name not in names:
                 names.append(name)
     if order:
-        names = [n for n in order if n in names] + [n for n in names if n not in order]
+        present, ordered = set(names), set(order)
+        names = [n for n in order if n in present] + [n for n in names if n not in ordered]
     return names
 
 
@@ -109,20 +186,32 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
     """World paths of every agent's task point (end effector, plate, z) in 3-D."""
     fig = plt.figure(figsize=(6.0, 5.0))
     ax = fig.add_subplot(projection="3d")
-    for index, name in enumerate(names):
-        color = _COLORS[index % len(_COLORS)]
+    paths = []
+    for name in names:
         if f"{name}/position" in arrays:
-            points = arrays[f"{name}/position"]
+            paths.append(np.asarray(arrays[f"{name}/position"], dtype=float)[:, :3])
         else:
             q = arrays[f"{name}/q"]
-            points = np.column_stack([q[:, 0], q[:, 1], np.zeros(len(q))])
-        ax.plot(points[:, 0], points[:, 1], points[:, 2], color=color, label=_label(name, meta))
-        ax.scatter(*points[0], color=color, marker="o")
-        ax.scatter(*points[-1], color=color, marker="*", s=60)
+            paths.append(np.column_stack([q[:, 0], q[:, 1], np.zeros(len(q))]))
+    colors = [_color(index) for index in range(len(names))]
+    if _many(len(names)):
+        ax.add_collection3d(Line3DCollection(paths, colors=colors))
+        points = np.concatenate(paths)
+        ax.auto_scale_xyz(points[:, 0], points[:, 1], points[:, 2], had_data=True)
+        starts = np.array([points[0] for points in paths])
+        ends = np.array([points[-1] for points in paths])
+        ax.scatter(starts[:, 0], starts[:, 1], starts[:, 2], color=colors, marker="o")
+        ax.scatter(ends[:, 0], ends[:, 1], ends[:, 2], color=colors, marker="*", s=60)
+        _count_text(ax, len(names), "agents")
+    else:
+        for name, points, color in zip(names, paths, colors):
+            ax.plot(points[:, 0], points[:, 1], points[:, 2], color=color, label=_label(name, meta))
+            ax.scatter(*points[0], color=color, marker="o")
+            ax.scatter(*points[-1], color=color, marker="*", s=60)
+        _agent_legend(ax, loc="best", fontsize=7)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    _agent_legend(ax, loc="best", fontsize=7)
     ax.set_title("Team paths (o start, * end)")
     fig.tight_layout()
     fig.savefig(path)
@@ -163,19 +252,35 @@ def _consensus(arrays, names, path: Path) -> Path:
     members = [name for name in names if f"{name}/z" in arrays]
     dim = arrays[f"{members[0]}/z"].shape[1]
     fig, axes = plt.subplots(dim + 2, 1, figsize=(6.4, 2.0 * (dim + 2)), sharex=True, squeeze=False)
-    for index, name in enumerate(members):
-        z = arrays[f"{name}/z"]
+    if _many(len(members)):
         for j in range(dim):
-            axes[j, 0].plot(t, z[:, j], color=_COLORS[index % len(_COLORS)], label=name)
-            axes[j, 0].set_ylabel(f"z{j + 1}" if dim > 1 else "z")
-    _agent_legend(axes[0, 0], loc="best")
+            segments = [np.column_stack([t, arrays[f"{name}/z"][:, j]]) for name in members]
+            _add_curves(axes[j, 0], segments, [_color(i) for i in range(len(members))])
+        _count_text(axes[0, 0], len(members), "agents")
+    else:
+        for index, name in enumerate(members):
+            z = arrays[f"{name}/z"]
+            for j in range(dim):
+                axes[j, 0].plot(t, z[:, j], color=_color(index), label=name)
+        _agent_legend(axes[0, 0], loc="best")
+    for j in range(dim):
+        axes[j, 0].set_ylabel(f"z{j + 1}" if dim > 1 else "z")
     axes[0, 0].set_title("Cooperative variables")
     ax = axes[dim, 0]
-    for key in sorted(k for k in arrays if k.startswith("edges/")):
-        ax.semilogy(t, np.maximum(arrays[key], 1e-12), label=key.removeprefix("edges/"))
-    ax.axhline(0.01, color="k", linestyle=":", linewidth=1.0)
+    edges = sorted(k for k in arrays if k.startswith("edges/"))
+    if _many(len(edges)):
+        ax.set_yscale("log")
+        cycle = plt.rcParams["axes.prop_cycle"].by_key().get("color", _COLORS)
+        segments = [np.column_stack([t, np.maximum(arrays[key], 1e-12)]) for key in edges]
+        _add_curves(ax, segments, [cycle[i % len(cycle)] for i in range(len(edges))])
+        ax.axhline(0.01, color="k", linestyle=":", linewidth=1.0)
+        _count_text(ax, len(edges), "edges")
+    else:
+        for key in edges:
+            ax.semilogy(t, np.maximum(arrays[key], 1e-12), label=key.removeprefix("edges/"))
+        ax.axhline(0.01, color="k", linestyle=":", linewidth=1.0)
+        ax.legend(loc="best", fontsize=7)
     ax.set_ylabel("‖z_h − z_t − r‖")
-    ax.legend(loc="best", fontsize=7)
     ax = axes[dim + 1, 0]
     ax.plot(t, arrays["team/lyapunov"], color="k")
     ax.set_ylabel("Σ H_d + V_c")
