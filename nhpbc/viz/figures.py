@@ -299,13 +299,16 @@ def _label(name: str, meta: Mapping[str, Mapping[str, Any]]) -> str:
 
 def _trajectories(arrays, meta, names, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(5.2, 4.6))
-    for index, name in enumerate(names):
-        color = _COLORS[index % len(_COLORS)]
-        _draw_agent(ax, arrays, meta, name, color)
+    if _many(len(names)):
+        _draw_agents(ax, arrays, meta, names)
+        _count_text(ax, len(names), "agents")
+    else:
+        for index, name in enumerate(names):
+            _draw_agent(ax, arrays, meta, name, _color(index))
+        _agent_legend(ax, loc="best")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    _agent_legend(ax, loc="best")
     ax.set_title("Trajectories (o start, * goal, arrows: heading)")
     fig.tight_layout()
     fig.savefig(path)
@@ -355,22 +358,130 @@ def _draw_agent(ax, arrays, meta, name: str, color: str) -> None:
         )
 
 
+def _draw_agents(ax, arrays, meta, names: Sequence[str]) -> None:  # type: ignore[no-untyped-def]
+    """What :func:`_draw_agent` draws, for many agents: one collection of each kind.
+
+    Paths (one LineCollection), start markers and goals (one scatter each),
+    headings (one quiver) and influence circles (one EllipseCollection), each
+    agent in its palette colour.
+    """
+    paths, colors = [], []
+    starts, goals, goal_colors = [], [], []
+    arrows: list[np.ndarray] = []  # rows x, y, u, v
+    arrow_colors: list[str] = []
+    circles: list[tuple[float, float, float]] = []  # x, y, radius
+    circle_colors: list[str] = []
+    for index, name in enumerate(names):
+        color = _color(index)
+        q = _planar_path(arrays, name, meta)
+        paths.append(q[:, :2])
+        colors.append(color)
+        starts.append(q[0, :2])
+        if q.shape[1] == 3:
+            marks, length = _heading_marks(q)
+            arrows.append(
+                np.column_stack(
+                    [
+                        q[marks, 0],
+                        q[marks, 1],
+                        length * np.cos(q[marks, 2]),
+                        length * np.sin(q[marks, 2]),
+                    ]
+                )
+            )
+            arrow_colors.extend([color] * len(marks))
+        info = meta.get(name, {})
+        influence = info.get("influence")
+        if influence and q.shape[1] == 3:
+            radius = influence["body_radius"] + influence["distance"]
+            circles.append((float(q[-1, 0]), float(q[-1, 1]), float(radius)))
+            circle_colors.append(color)
+        goal = info.get("goal_s")
+        if goal is not None and len(goal) >= 2:
+            goals.append((goal[0], goal[1]))
+            goal_colors.append(color)
+    _add_curves(ax, paths, colors)
+    edge_width = plt.rcParams["lines.markeredgewidth"]
+    start = np.array(starts)
+    ax.scatter(
+        start[:, 0], start[:, 1], s=6.0**2, color=colors, marker="o", linewidths=edge_width, zorder=2
+    )
+    if arrows:
+        field = np.concatenate(arrows)
+        ax.quiver(
+            field[:, 0],
+            field[:, 1],
+            field[:, 2],
+            field[:, 3],
+            color=arrow_colors,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.006,
+            headwidth=4.0,
+            headlength=5.0,
+            alpha=0.8,
+        )
+    if circles:
+        x, y, radius = np.array(circles).T
+        ax.add_collection(
+            EllipseCollection(
+                2.0 * radius,
+                2.0 * radius,
+                np.zeros(len(radius)),
+                units="xy",
+                offsets=np.column_stack([x, y]),
+                offset_transform=ax.transData,
+                facecolors="none",
+                edgecolors=circle_colors,
+                linestyles="--",
+                linewidths=0.8,
+                alpha=0.6,
+            ),
+            autolim=False,
+        )
+        # As add_patch would for each circle: its whole extent counts for the limits.
+        ax.update_datalim(np.column_stack([x - radius, y - radius]))
+        ax.update_datalim(np.column_stack([x + radius, y + radius]))
+        ax.autoscale_view()
+    if goals:
+        goal = np.array(goals, dtype=float)
+        ax.scatter(
+            goal[:, 0],
+            goal[:, 1],
+            s=13.0**2,
+            color=goal_colors,
+            marker="*",
+            edgecolors="k",
+            linewidths=edge_width,
+            zorder=2,
+        )
+
+
+def _heading_marks(q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Samples of a wheeled path (x, y, θ) where to draw headings, and the arrow length.
+
+    The samples are at evenly spaced arc lengths, so slow parts are not
+    crowded; the last sample is always one.
+    """
+    step = np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    count = 12
+    if arc[-1] > 0:
+        marks = np.searchsorted(arc, np.linspace(0.0, arc[-1], count))
+        marks = np.unique(np.clip(marks, 0, q.shape[0] - 1))
+    else:
+        marks = np.array([0])
+    marks = np.unique(np.append(marks, q.shape[0] - 1))
+    span = max(np.ptp(q[:, 0]), np.ptp(q[:, 1]), 1.0)
+    return marks, 0.08 * span
+
+
 def _draw_path(ax, q: np.ndarray, color: str, label: str) -> None:
     ax.plot(q[:, 0], q[:, 1], color=color, label=label)
     ax.plot(q[0, 0], q[0, 1], marker="o", color=color, markersize=6, linestyle="none")
     if q.shape[1] == 3:
-        # Headings at evenly spaced arc lengths, so slow parts are not crowded.
-        step = np.linalg.norm(np.diff(q[:, :2], axis=0), axis=1)
-        arc = np.concatenate([[0.0], np.cumsum(step)])
-        count = 12
-        if arc[-1] > 0:
-            marks = np.searchsorted(arc, np.linspace(0.0, arc[-1], count))
-            marks = np.unique(np.clip(marks, 0, q.shape[0] - 1))
-        else:
-            marks = np.array([0])
-        marks = np.unique(np.append(marks, q.shape[0] - 1))
-        span = max(np.ptp(q[:, 0]), np.ptp(q[:, 1]), 1.0)
-        length = 0.08 * span
+        marks, length = _heading_marks(q)
         ax.quiver(
             q[marks, 0],
             q[marks, 1],
