@@ -204,7 +204,7 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
         ax.scatter(ends[:, 0], ends[:, 1], ends[:, 2], color=colors, marker="*", s=60)
         _count_text(ax, len(names), "agents")
     else:
-        for name, points, color in zip(names, paths, colors):
+        for name, points, color in zip(names, paths, colors, strict=True):
             ax.plot(points[:, 0], points[:, 1], points[:, 2], color=color, label=_label(name, meta))
             ax.scatter(*points[0], color=color, marker="o")
             ax.scatter(*points[-1], color=color, marker="*", s=60)
@@ -404,7 +404,13 @@ def _draw_agents(ax, arrays, meta, names: Sequence[str]) -> None:  # type: ignor
     edge_width = plt.rcParams["lines.markeredgewidth"]
     start = np.array(starts)
     ax.scatter(
-        start[:, 0], start[:, 1], s=6.0**2, color=colors, marker="o", linewidths=edge_width, zorder=2
+        start[:, 0],
+        start[:, 1],
+        s=6.0**2,
+        color=colors,
+        marker="o",
+        linewidths=edge_width,
+        zorder=2,
     )
     if arrows:
         field = np.concatenate(arrows)
@@ -504,23 +510,46 @@ def _time_series(arrays, meta, names, quantity: str, label: str, path: Path) -> 
     fig, axes = plt.subplots(
         columns, 1, figsize=(6.4, 1.7 * columns + 0.6), sharex=True, squeeze=False
     )
+    key = "coordinates" if quantity == "q" else ("inputs" if quantity == "tau" else None)
+    symbol = {"p": "p", "nu": "ν"}.get(quantity)
+    # Per panel j: the agents with a j-th component (index, name, series, goal or None).
+    panels: list[list[tuple[int, str, np.ndarray, float | None]]] = [[] for _ in range(columns)]
     for index, name in enumerate(names):
         data = arrays[f"{name}/{quantity}"]
-        key = "coordinates" if quantity == "q" else ("inputs" if quantity == "tau" else None)
         component_names = meta.get(name, {}).get(key) if key else None
         for j in range(data.shape[1]):
-            ax = axes[j, 0]
-            ax.plot(t, data[:, j], color=_COLORS[index % len(_COLORS)], label=name)
+            goal = _goal_component(meta.get(name, {}), j) if quantity == "q" else None
+            panels[j].append((index, name, data[:, j], goal))
+            # The last agent with this component names the panel.
             component = component_names[j] if component_names else f"{quantity}{j + 1}"
-            symbol = {"p": "p", "nu": "ν"}.get(quantity)
-            ax.set_ylabel(component if symbol is None else f"{symbol}{j + 1}")
-            if quantity == "q":
-                goal = _goal_component(meta.get(name, {}), j)
-                if goal is not None:
-                    ax.axhline(
-                        goal, color=_COLORS[index % len(_COLORS)], linestyle=":", linewidth=1.0
-                    )
-    _agent_legend(axes[0, 0], loc="best")
+            axes[j, 0].set_ylabel(component if symbol is None else f"{symbol}{j + 1}")
+    many = _many(len(names))
+    for j, entries in enumerate(panels):
+        ax = axes[j, 0]
+        if many:
+            _add_curves(
+                ax,
+                [np.column_stack([t, series]) for _, _, series, _ in entries],
+                [_color(index) for index, _, _, _ in entries],
+            )
+            goals = [(goal, _color(index)) for index, _, _, goal in entries if goal is not None]
+            _add_rules(
+                ax,
+                [goal for goal, _ in goals],
+                [color for _, color in goals],
+                vertical=False,
+                linestyles=":",
+                linewidths=1.0,
+            )
+            continue
+        for index, name, series, goal in entries:
+            ax.plot(t, series, color=_color(index), label=name)
+            if goal is not None:
+                ax.axhline(goal, color=_color(index), linestyle=":", linewidth=1.0)
+    if many:
+        _count_text(axes[0, 0], len(names), "agents")
+    else:
+        _agent_legend(axes[0, 0], loc="best")
     axes[0, 0].set_title(label)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
@@ -542,19 +571,36 @@ def _goal_component(info: Mapping[str, Any], j: int) -> float | None:
 def _energy(arrays, meta, names, path: Path) -> Path:
     t = arrays["t"]
     fig, ax = plt.subplots(figsize=(6.4, 3.0))
+    many = _many(len(names))
+    curves, colors = [], []
+    switches: list[float] = []
+    switch_colors: list[str] = []
     for index, name in enumerate(names):
         H_d = arrays[f"{name}/Hd"]
-        if np.any(np.isfinite(H_d)):
-            ax.plot(t, H_d, color=_COLORS[index % len(_COLORS)], label=name)
         branch = arrays.get(f"{name}/branch")
-        if branch is not None:
-            for k in np.flatnonzero(np.diff(branch)) + 1:
-                ax.axvline(t[k], color=_COLORS[index % len(_COLORS)], linestyle="--", linewidth=0.8)
+        changes = np.flatnonzero(np.diff(branch)) + 1 if branch is not None else []
+        if many:
+            if np.any(np.isfinite(H_d)):
+                curves.append(np.column_stack([t, H_d]))
+                colors.append(_color(index))
+            switches.extend(t[changes])
+            switch_colors.extend([_color(index)] * len(changes))
+            continue
+        if np.any(np.isfinite(H_d)):
+            ax.plot(t, H_d, color=_color(index), label=name)
+        for k in changes:
+            ax.axvline(t[k], color=_color(index), linestyle="--", linewidth=0.8)
     ax.set_yscale("symlog", linthresh=1e-3)
+    if many:
+        _add_curves(ax, curves, colors)
+        _add_rules(ax, switches, switch_colors, vertical=True, linestyles="--", linewidths=0.8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("H_d [J]")
     ax.set_title("Desired energy (dashed: mode switches)")
-    _agent_legend(ax, loc="best")
+    if many:
+        _count_text(ax, len(curves), "agents")
+    else:
+        _agent_legend(ax, loc="best")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
