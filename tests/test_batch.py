@@ -198,12 +198,18 @@ def test_a_member_reads_only_its_neighbours_z():
     assert not np.allclose(group.inputs(group.evaluate(x), modes, moved, 0.0)[5], tau[5])
 
 
-def test_auto_batches_large_groups_only_and_keeps_others_per_agent():
+def test_auto_batches_groups_of_two_or_more_and_keeps_a_lone_agent_per_agent():
     scenario, team = _fixture({}, n=12)
-    assert all(isinstance(g, PerAgentGroup) for g in team.build_groups("auto"))
-    scenario, team = _fixture({}, n=20)
     groups = team.build_groups("auto")
-    assert len(groups) == 1 and len(groups[0]) == 20
+    assert len(groups) == 1 and isinstance(groups[0], WheeledTeamGroup) and len(groups[0]) == 12
+    scenario, team = _goal_fixture("stall escape", n=1)
+    assert isinstance(team.build_groups("auto")[0], PerAgentGroup)
+    assert not isinstance(team.build_groups("always")[0], PerAgentGroup)
+    # A wheeled robot that re-aims and reacts to others stays per agent.
+    data = _goal_team(4, {"stall_escape": {"velocity_threshold": 0.5}}, {})
+    scenario = scenario_from_dict(data)
+    team = _Team(scenario.agents, scenario.options, scenario.avoidance, None)
+    assert all(isinstance(g, PerAgentGroup) for g in team.build_groups("always"))
 
 
 def test_log_rate_defaults():

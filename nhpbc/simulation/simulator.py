@@ -38,9 +38,10 @@ ProgressCallback = Callable[[float], None]
 #: firing after a transition are a controller bug, not a result).
 _MAX_INSTANT_TRANSITIONS = MAX_INSTANT_TRANSITIONS
 
-#: Smallest group that ``batch: auto`` steps as one (below it, teams keep
-#: the per-agent path and its results bit for bit).
-BATCH_THRESHOLD = 16
+#: Smallest group that ``batch: auto`` steps as one: measured faster than the
+#: per-agent path from two members on (benchmarks/scaling.py); a lone agent
+#: is cheaper through its own methods.
+BATCH_THRESHOLD = 2
 
 #: Teams larger than this log at :data:`LARGE_TEAM_LOG_RATE` unless told otherwise.
 LARGE_TEAM = 100
@@ -98,9 +99,9 @@ class SimulationOptions:
         substeps: RK4 steps per sample period in sampled mode.
         batch: sampled mode: ``"auto"`` steps groups of at least
             :data:`BATCH_THRESHOLD` agents of one batchable model and law
-            together (:mod:`nhpbc.simulation.batch`), ``"always"`` any such
-            group of two or more, ``"never"`` every agent alone. Batching
-            changes results at round-off only (a test checks it).
+            together (:mod:`nhpbc.simulation.batch`), ``"always"`` also
+            groups of one, ``"never"`` every agent alone. Batching changes
+            results at round-off only (a test checks it).
         max_position: a coordinate beyond this magnitude counts as diverged.
         max_velocity: a reduced velocity beyond this magnitude counts as
             diverged (it also keeps a blowing-up run from grinding the
@@ -226,7 +227,7 @@ class _Team:
                 else:
                     continue
                 kinds.setdefault(key, []).append(i)
-        smallest = 2 if batch == "always" else BATCH_THRESHOLD
+        smallest = 1 if batch == "always" else BATCH_THRESHOLD
         grouped: dict[int, AgentGroup] = {}
         batched: set[int] = set()
         for (kind, _), members in kinds.items():

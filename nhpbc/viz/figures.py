@@ -200,8 +200,9 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
         ax.auto_scale_xyz(points[:, 0], points[:, 1], points[:, 2], had_data=True)
         starts = np.array([points[0] for points in paths])
         ends = np.array([points[-1] for points in paths])
-        ax.scatter(starts[:, 0], starts[:, 1], starts[:, 2], color=colors, marker="o")
-        ax.scatter(ends[:, 0], ends[:, 1], ends[:, 2], color=colors, marker="*", s=60)
+        # No depth shading: one marker per call (the few-agent path) is never shaded either.
+        ax.scatter(*starts.T, color=colors, marker="o", depthshade=False)
+        ax.scatter(*ends.T, color=colors, marker="*", s=60, depthshade=False)
         _count_text(ax, len(names), "agents")
     else:
         for name, points, color in zip(names, paths, colors, strict=True):
