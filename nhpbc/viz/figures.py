@@ -25,6 +25,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
@@ -57,14 +58,14 @@ def _color(index: int) -> str:
     return _COLORS[index % len(_COLORS)]
 
 
-def _count_text(ax, count: int, noun: str) -> None:  # type: ignore[no-untyped-def]
+def _count_text(ax: Axes, count: int, noun: str) -> None:
     """Write ``<count> <noun>`` in the upper left corner of ``ax`` (instead of a legend)."""
     # 3-D axes place text in data space with ``text``; ``text2D`` is the axes-space one.
     text = getattr(ax, "text2D", ax.text)
     text(0.01, 0.98, f"{count} {noun}", transform=ax.transAxes, va="top", fontsize=7)
 
 
-def _add_curves(ax, segments: list[np.ndarray], colors: Sequence[str], **kwargs: Any) -> None:  # type: ignore[no-untyped-def]
+def _add_curves(ax: Axes, segments: list[np.ndarray], colors: Sequence[str], **kwargs: Any) -> None:
     """Add the curves ``segments`` (arrays of (x, y) rows) to ``ax`` as one LineCollection.
 
     The data limits follow the curves, as they would for ``ax.plot``.
@@ -76,7 +77,7 @@ def _add_curves(ax, segments: list[np.ndarray], colors: Sequence[str], **kwargs:
 
 
 def _add_rules(
-    ax,  # type: ignore[no-untyped-def]
+    ax: Axes,
     values: Sequence[float],
     colors: Sequence[str],
     vertical: bool,
@@ -93,23 +94,18 @@ def _add_rules(
     """
     if not len(values):
         return
-    values = np.asarray(values, dtype=float)
-    ends = np.zeros(len(values))
+    at = np.asarray(values, dtype=float)
+    ends = np.zeros(len(at))
     if vertical:
-        segments = np.stack(
-            [np.column_stack([values, ends]), np.column_stack([values, ends + 1.0])], axis=1
-        )
+        segments = np.stack([np.column_stack([at, ends]), np.column_stack([at, ends + 1.0])], 1)
         transform = ax.get_xaxis_transform()
     else:
-        segments = np.stack(
-            [np.column_stack([ends, values]), np.column_stack([ends + 1.0, values])], axis=1
-        )
+        segments = np.stack([np.column_stack([ends, at]), np.column_stack([ends + 1.0, at])], 1)
         transform = ax.get_yaxis_transform()
     rules = LineCollection(list(segments), colors=list(colors), transform=transform, **kwargs)
     ax.add_collection(rules, autolim=False)
     # Like axvline/axhline: the lines' positions count for the data limits, along one axis.
-    points = np.column_stack([values, values])
-    ax.update_datalim(points, updatex=vertical, updatey=not vertical)
+    ax.update_datalim(np.column_stack([at, at]), updatex=vertical, updatey=not vertical)
     ax.autoscale_view()
 
 
@@ -198,8 +194,8 @@ def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
         ax.add_collection3d(Line3DCollection(paths, colors=colors))
         points = np.concatenate(paths)
         ax.auto_scale_xyz(points[:, 0], points[:, 1], points[:, 2], had_data=True)
-        starts = np.array([points[0] for points in paths])
-        ends = np.array([points[-1] for points in paths])
+        starts = np.array([track[0] for track in paths])
+        ends = np.array([track[-1] for track in paths])
         # No depth shading: one marker per call (the few-agent path) is never shaded either.
         ax.scatter(*starts.T, color=colors, marker="o", depthshade=False)
         ax.scatter(*ends.T, color=colors, marker="*", s=60, depthshade=False)
@@ -359,7 +355,7 @@ def _draw_agent(ax, arrays, meta, name: str, color: str) -> None:
         )
 
 
-def _draw_agents(ax, arrays, meta, names: Sequence[str]) -> None:  # type: ignore[no-untyped-def]
+def _draw_agents(ax: Axes, arrays, meta, names: Sequence[str]) -> None:
     """What :func:`_draw_agent` draws, for many agents: one collection of each kind.
 
     Paths (one LineCollection), start markers and goals (one scatter each),
@@ -579,7 +575,7 @@ def _energy(arrays, meta, names, path: Path) -> Path:
     for index, name in enumerate(names):
         H_d = arrays[f"{name}/Hd"]
         branch = arrays.get(f"{name}/branch")
-        changes = np.flatnonzero(np.diff(branch)) + 1 if branch is not None else []
+        changes = np.flatnonzero(np.diff(branch)) + 1 if branch is not None else np.zeros(0, int)
         if many:
             if np.any(np.isfinite(H_d)):
                 curves.append(np.column_stack([t, H_d]))
