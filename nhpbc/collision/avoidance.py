@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,6 +78,26 @@ class Contact:
     approach_speed: float
     gradient_a: Array = field(repr=False)
     gradient_b: Array = field(repr=False)
+
+
+class AgentRows(SequenceABC):
+    """Every agent's q (or q̇) as the rows of one padded array: ``rows[i]`` is agent i's.
+
+    What a batched simulator hands to :meth:`Avoidance.update`, so that the
+    wheeled bases are read as one block (``array[pool rows, :3]``) instead
+    of agent by agent.
+    """
+
+    def __init__(self, array: Array, sizes: Sequence[int]) -> None:
+        """Args: array: [N, n_max], agent i's vector in its first sizes[i] entries; sizes: n_i."""
+        self.array = array
+        self.sizes = list(sizes)
+
+    def __len__(self) -> int:
+        return len(self.sizes)
+
+    def __getitem__(self, i: int) -> Array:  # type: ignore[override]
+        return self.array[i, : self.sizes[i]]
 
 
 @dataclass
@@ -440,11 +461,14 @@ class Avoidance:
         batched group evaluates from the arrays) get no per-agent write.
         """
         contacts = self.sense(qs, qdots, margin)
-        self.arrays = arrays = self._accumulate(contacts)
-        skipped = set(skip)
-        for i, repulsion in enumerate(self.repulsions):
-            if repulsion is None or i in skipped:
-                continue
+        reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
+        self.arrays = arrays = self._accumulate(contacts, reacting)
+        writes = reacting.copy()
+        skipped = np.fromiter(skip, dtype=np.int64)
+        writes[skipped] = False
+        for i in np.flatnonzero(writes).tolist():
+            repulsion = self.repulsions[i]
+            assert repulsion is not None
             if not arrays.touched[i]:
                 repulsion.clear(qs[i])
                 continue
@@ -462,7 +486,9 @@ class Avoidance:
             )
         return contacts
 
-    def _accumulate(self, contacts: Sequence[Contact]) -> RepulsionArrays:
+    def _accumulate(
+        self, contacts: Sequence[Contact], reacting: npt.NDArray[np.bool_] | None = None
+    ) -> RepulsionArrays:
         """Every agent's U_i, ∂U_i/∂q_i and Gauss–Newton Hessian, and the saturated triple.
 
         The same sums as :meth:`_repulsion`, in the same order (contact by
@@ -484,8 +510,9 @@ class Avoidance:
             speed[2 * k] = speed[2 * k + 1] = c.approach_speed
             grad[2 * k, : c.gradient_a.size] = c.gradient_a
             grad[2 * k + 1, : c.gradient_b.size] = c.gradient_b
-        # The builder attaches the repulsions after construction: read them now.
-        reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
+        if reacting is None:
+            # The builder attaches the repulsions after construction: read them now.
+            reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
         keep = np.flatnonzero(reacting[agent])
         if keep.size == 0:
             return arrays
@@ -609,9 +636,17 @@ class _PlanarPool:
 
     def place(self, qs: Sequence[Array], qdots: Sequence[Array] | None) -> None:
         """World piece origins [N_p, P, 3] at the bases' q (and their q̇)."""
-        q = np.array([qs[i] for i in self.indices.tolist()])
+        if isinstance(qs, AgentRows):
+            q = qs.array[self.indices, :3]
+        else:
+            q = np.array([qs[i] for i in self.indices.tolist()])
         self.q = q
-        self.qdot = None if qdots is None else np.array([qdots[i] for i in self.indices.tolist()])
+        if qdots is None:
+            self.qdot = None
+        elif isinstance(qdots, AgentRows):
+            self.qdot = qdots.array[self.indices, :3]
+        else:
+            self.qdot = np.array([qdots[i] for i in self.indices.tolist()])
         c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
         self.base = np.zeros((len(q), 3))
         self.base[:, :2] = q[:, :2]

@@ -170,6 +170,7 @@ class _Team:
             self.slices.append((slice(offset, offset + n), slice(offset + n, offset + n + r)))
             offset += n + r
         self.size = offset
+        self._sizes = [agent.model.n for agent in self.agents]
         self.modes: list[Any] = [None] * len(self.agents)
         self.evaluations = 0
         # Agents in a team (their controllers read neighbours' z).
@@ -290,15 +291,19 @@ class _Team:
         """Sense distances at the groups' states (a true trajectory point at ``t``)."""
         if self.avoidance is None:
             return
-        qs: list[Any] = [None] * len(self.agents)
-        qdots: list[Any] = [None] * len(self.agents)
-        for group, state in zip(groups, states, strict=True):
-            q = group.positions(state)
+        from ..collision.avoidance import AgentRows
+
+        sizes = self._sizes
+        width = max(sizes)
+        q_rows = np.zeros((len(self.agents), width))
+        qdot_rows = np.zeros((len(self.agents), width))
+        for group, state in zip(groups, states, strict=True):  # one block per group
             qdot, _ = group.velocities(state)
-            for j, i in enumerate(group.members.tolist()):
-                qs[i] = q[j]
-                qdots[i] = qdot[j]
-        self.avoidance.update(qs, qdots, margin, skip=self.batched)
+            q_rows[group.members, : group.n] = group.positions(state)
+            qdot_rows[group.members, : group.n] = qdot
+        self.avoidance.update(
+            AgentRows(q_rows, sizes), AgentRows(qdot_rows, sizes), margin, skip=self.batched
+        )
         for c in self.avoidance.contacts:
             best = self.pair_minimum.get((c.a, c.b))
             if best is None or c.distance < best[0]:
