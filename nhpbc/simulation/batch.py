@@ -1,11 +1,12 @@
-r"""Batched groups: agents of one model and one law evaluated with arrays (docs/theory.md §11).
+r"""Batched wheeled groups: differential drives evaluated with arrays (docs/theory.md §11).
 
-:class:`WheeledTeamGroup` steps wheeled team members — differential drives
+Two groups step differential drives
 (:class:`~nhpbc.models.DifferentialDriveModel`, or
-:class:`~nhpbc.models.UrdfWheeledModel` with a built-in constraint kind) under
-the proposed law in a team
-(:class:`~nhpbc.team.pcd_cooperative.PcdCooperativeController`) — as one
-struct of arrays. For these models everything is closed form (docs/theory.md
+:class:`~nhpbc.models.UrdfWheeledModel` with a built-in constraint kind) as
+one struct of arrays: :class:`WheeledTeamGroup` under the proposed law in a
+team (:class:`~nhpbc.team.pcd_cooperative.PcdCooperativeController`) and
+:class:`WheeledGoalGroup` under the proposed law to their own goals
+(:class:`~nhpbc.controllers.PcdController`, branches 1–3). For these models everything is closed form (docs/theory.md
 §3): with c, s = cos θ, sin θ and the body inertia M_b = [[m, 0, -m e],
 [0, m, m d], [-m e, m d, I₀]],
 
@@ -17,11 +18,12 @@ struct of arrays. For these models everything is closed form (docs/theory.md
     \partial \tilde H / \partial q = 0,
 
 so the plant is q̇ = (c v, s v, ω), ṗ̃ = Y ν + F̃ τ with F̃ = [[1, 1], [b, -b]]/R_w
-(wheel torques) or I (force and torque). The law is the one of
-:class:`~nhpbc.team.pcd_cooperative.PcdCooperativeController`, term by term,
-with the consensus input from :class:`~nhpbc.simulation.groups.NetworkArrays`
-and the sensed repulsion from the avoidance layer's arrays. A test checks
-every quantity against the per-agent path to round-off.
+(wheel torques) or I (force and torque). The laws are those of the two
+controllers, term by term, around one steering expression
+(:meth:`_WheeledGroup._steering`), with the consensus input from
+:class:`~nhpbc.simulation.groups.NetworkArrays` and the sensed repulsion from
+the avoidance layer's arrays. Tests check every quantity against the
+per-agent path to round-off.
 """
 
 from __future__ import annotations
