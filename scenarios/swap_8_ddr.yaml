@@ -18,12 +18,15 @@
 # zero-order hold (Q_r 0.5, B_r 1 chattered and, in crowds, diverged). Robots
 # that come to rest abeam of their goal after the crowd has passed re-aim
 # (stall_escape, docs/theory.md §6.1).
-# Measured (this file): all eight converge, settling within 5 cm between 15.8
-# and 55.0 s; closest approach 0.070 m (r1--r5 at 9.9 s), above the 0.05 m
-# safety margin; 55 s wall for 60 s simulated. It is one working point of a
+# Measured (this file): all eight converge, settling within 5 cm between 21.9
+# and 48.1 s; closest approach 0.086 m (r6--r7 at 15.9 s), above the 0.05 m
+# safety margin; 6.9 s wall for 60 s simulated (batched; with
+# integrator.batch: never, round-off sends the crowd another way: all
+# converge, 0.070 m, r1--r5 at 9.9 s, 32 s wall). It is one working point of a
 # chaotic crowd, not a design with a margin: with η 0.27 / 0.33 (±10 %), 6/8
-# converge at 100 Hz (0.33 diverged after a 6 mm approach), and at 200 Hz
-# 8/8, 5/8 and 2/8 converge for η 0.27, 0.30, 0.33 (docs/known_limits.md).
+# and 4/8 converge at 100 Hz (0.33 came within 0.031 m, below the margin),
+# and at 200 Hz 6/8, 5/8 and 6/8 converge for η 0.27, 0.30, 0.33
+# (docs/known_limits.md).
 #
 # Set avoidance.enabled to false to watch them collide (the run then fails:
 # status collided, exit 1).

@@ -205,11 +205,6 @@ def test_auto_batches_groups_of_two_or_more_and_keeps_a_lone_agent_per_agent():
     scenario, team = _goal_fixture("stall escape", n=1)
     assert isinstance(team.build_groups("auto")[0], PerAgentGroup)
     assert not isinstance(team.build_groups("always")[0], PerAgentGroup)
-    # A wheeled robot that re-aims and reacts to others stays per agent.
-    data = _goal_team(4, {"stall_escape": {"velocity_threshold": 0.5}}, {})
-    scenario = scenario_from_dict(data)
-    team = _Team(scenario.agents, scenario.options, scenario.avoidance, None)
-    assert all(isinstance(g, PerAgentGroup) for g in team.build_groups("always"))
 
 
 def test_log_rate_defaults():
@@ -348,6 +343,10 @@ def _goal_team(n: int = 12, law: dict | None = None, avoidance: dict | None = No
 
 GOAL_VARIANTS = {
     "orientation free + APF rotated + gyroscopic": ({}, {"gyroscopic": 1.0}),
+    "stall escape + APF": (
+        {"stall_escape": {"velocity_threshold": 0.5, "abeam_threshold": 0.3}},
+        {"influence_distance": 0.9},
+    ),
     "heading goal r*": ({"goal": None, "Q_r_goal": 2.0}, None),
     "stall escape": ({"stall_escape": {"velocity_threshold": 0.5, "abeam_threshold": 0.3}}, None),
 }
@@ -368,6 +367,7 @@ def _goal_fixture(name: str, n: int = 12):
 
 def _per_agent_modes(group, modes):
     from nhpbc.controllers.pcd_controller import HOLD, REAIM, PcdMode
+    from nhpbc.potentials.potential import SumPotential
     from nhpbc.potentials.quadratic_potential import QuadraticPotential
 
     out = []
@@ -377,7 +377,10 @@ def _per_agent_modes(group, modes):
             out.append([PcdMode(HOLD, c._hold)])
         elif branch == REAIM:
             aim = np.array([modes.aim[j]])
-            out.append([PcdMode(REAIM, QuadraticPotential(c.Q_aim, aim, range(2, 3), 3), aim)])
+            potential = QuadraticPotential(c.Q_aim, aim, range(2, 3), 3)
+            if getattr(c, "repulsion_term", None) is not None:
+                potential = SumPotential([potential, c.repulsion_term])
+            out.append([PcdMode(REAIM, potential, aim)])
         else:
             out.append([PcdMode(1, c.potential)])
     return out
@@ -488,3 +491,22 @@ def test_underactuated_agents_are_batched_in_sampled_runs():
                 getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-9
             )
     assert scenario.graph is not None
+
+
+def test_goal_group_run_with_avoidance_and_re_aiming_equals_the_per_agent_run():
+    results = {}
+    for batch in ("never", "always"):
+        scenario, _ = _goal_fixture("stall escape + APF", n=16)
+        options = dataclasses.replace(scenario.options, batch=batch, duration=1.0)
+        results[batch] = simulate(scenario.agents, options, avoidance=scenario.avoidance)
+    a, b = results["never"], results["always"]
+    assert [(e.time, e.agent, e.guard) for e in b.events] == [
+        (e.time, e.agent, e.guard) for e in a.events
+    ]
+    assert any(e.guard == "stall" for e in a.events)
+    assert np.nanmin(a.avoidance.min_distance) < 0.9  # the fields acted
+    for name in a.agents:
+        for key in ("q", "tau", "H_d", "branch"):
+            np.testing.assert_allclose(
+                getattr(b.agents[name], key), getattr(a.agents[name], key), atol=1e-9
+            )

@@ -462,29 +462,40 @@ class Avoidance:
         """
         contacts = self.sense(qs, qdots, margin)
         reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
-        self.arrays = arrays = self._accumulate(contacts, reacting)
+        self.arrays = self._accumulate(contacts, reacting)
         writes = reacting.copy()
         skipped = np.fromiter(skip, dtype=np.int64)
         writes[skipped] = False
         for i in np.flatnonzero(writes).tolist():
-            repulsion = self.repulsions[i]
-            assert repulsion is not None
-            if not arrays.touched[i]:
-                repulsion.clear(qs[i])
-                continue
-            n = self.geometries[i].n
-            repulsion.set(
-                qs[i],
-                float(arrays.value[i]),
-                arrays.gradient[i, :n].copy(),
-                arrays.hessian[i, :n, :n].copy(),
-                (
-                    float(arrays.steering_value[i]),
-                    arrays.steering_gradient[i, :n].copy(),
-                    arrays.steering_hessian[i, :n, :n].copy(),
-                ),
-            )
+            self.write_repulsion(i, qs[i])
         return contacts
+
+    def write_repulsion(self, i: int, q: Array) -> None:
+        """Write agent i's :class:`RepulsionPotential` at ``q`` from :attr:`arrays`.
+
+        :meth:`update` does it for every reacting agent it does not skip; a
+        batched group calls it for a member whose own controller must read
+        its repulsion (a rare event, such as choosing a re-aim heading).
+        """
+        repulsion = self.repulsions[i]
+        if repulsion is None:
+            return
+        arrays = self.arrays
+        if not arrays.touched[i]:
+            repulsion.clear(q)
+            return
+        n = self.geometries[i].n
+        repulsion.set(
+            q,
+            float(arrays.value[i]),
+            arrays.gradient[i, :n].copy(),
+            arrays.hessian[i, :n, :n].copy(),
+            (
+                float(arrays.steering_value[i]),
+                arrays.steering_gradient[i, :n].copy(),
+                arrays.steering_hessian[i, :n, :n].copy(),
+            ),
+        )
 
     def _accumulate(
         self, contacts: Sequence[Contact], reacting: npt.NDArray[np.bool_] | None = None

@@ -6,9 +6,9 @@ Two groups step differential drives
 one struct of arrays: :class:`WheeledTeamGroup` under the proposed law in a
 team (:class:`~nhpbc.team.pcd_cooperative.PcdCooperativeController`) and
 :class:`WheeledGoalGroup` under the proposed law to their own goals
-(:class:`~nhpbc.controllers.PcdController`, branches 1–3). For these models everything is closed form (docs/theory.md
-§3): with c, s = cos θ, sin θ and the body inertia M_b = [[m, 0, -m e],
-[0, m, m d], [-m e, m d, I₀]],
+(:class:`~nhpbc.controllers.PcdController`, branches 1–3). For these
+models everything is closed form (docs/theory.md §3): with c, s = cos θ,
+sin θ and the body inertia M_b = [[m, 0, -m e], [0, m, m d], [-m e, m d, I₀]],
 
 .. math::
 
@@ -513,12 +513,6 @@ class WheeledGoalGroup(_WheeledGroup):
         )
         self.guarded = bool(np.any(self.has_hold) or np.any(self.has_escape))
 
-    def attach_avoidance(self, avoidance: Any) -> None:
-        """As the base class; a member that re-aims must not react (its guards re-sense)."""
-        super().attach_avoidance(avoidance)
-        if np.any(self.reacts & self.has_escape):
-            raise ValueError("members with a stall escape that react to others are not batched")
-
     def _gradient(self, state: WheeledState, modes: GoalModes) -> Array:
         """∂V_d/∂q of each member's branch [N, 3]."""
         error = state.q[:, :2] - self.goal_s
@@ -535,7 +529,8 @@ class WheeledGoalGroup(_WheeledGroup):
         aim = branch == REAIM
         if np.any(aim):
             # Branch 3 has no V_ds: the aim and the repulsion only.
-            result[:, :2] = np.where(aim[:, None], gradient[:, :2] - base, result[:, :2])
+            gU = self._repulsion()[1]
+            result[:, :2] = np.where(aim[:, None], gU[:, :2], result[:, :2])
             result[:, 2] = np.where(
                 aim, gradient[:, 2] + self.Q_aim * (theta - modes.aim), result[:, 2]
             )
@@ -614,6 +609,9 @@ class WheeledGoalGroup(_WheeledGroup):
                     modes.branch[j], modes.aim[j] = HOLD, np.nan
                 elif guard == 1:
                     member = controller.model.reduce(state.q[j], state.p_t[j])
+                    if self.avoidance is not None and self.reacts[j]:
+                        # The member's own law chooses the aim: give it this sample's repulsion.
+                        self.avoidance.write_repulsion(int(self.members[j]), member.q)
                     modes.branch[j] = REAIM
                     modes.aim[j] = float(controller._aim(member)[0])
                 else:

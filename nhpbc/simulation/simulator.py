@@ -5,9 +5,11 @@ controller guards are located as terminal events and the integrator restarts
 in the new mode, so no step straddles a switch.
 
 Sampled mode is what a digital controller does: at each sample (rate
-``control_rate``) the guards are checked, τ is computed and held (zero-order
-hold), and the plant is integrated across the sample period by classical
-Runge–Kutta with ``substeps`` steps.
+``control_rate``) the distances to the others are sensed, the guards are
+checked and τ is computed, both with that sensing, and held (zero-order
+hold); the plant is integrated across the sample period by classical
+Runge–Kutta with ``substeps`` steps. Agents of one batchable model and law
+are evaluated as groups (:mod:`nhpbc.simulation.groups`).
 
 Both are deterministic: the same input gives the same output, bit for bit,
 on one machine.
@@ -216,10 +218,7 @@ class _Team:
             for i, agent in enumerate(self.agents):
                 if WheeledTeamGroup.accepts(agent) and i in self.cooperative:
                     key: tuple[Any, ...] = (WheeledTeamGroup, _batch_signature(agent))
-                elif WheeledGoalGroup.accepts(agent) and not (
-                    agent.controller.stall_escape is not None and self._reacts(i)  # type: ignore[attr-defined]
-                ):
-                    # A re-aiming robot's guards re-sense the others at its own q: per agent.
+                elif WheeledGoalGroup.accepts(agent):
                     key = (WheeledGoalGroup, _batch_signature(agent))
                 elif ArmGroup.accepts(agent) and not self._reacts(i):
                     key = (ArmGroup, agent.model.n)
@@ -739,12 +738,13 @@ def _run_sampled(
             failure, failed_at = f"{team.agents[bad].name}: state became non-finite or unbounded", t
             break
         z = team.cooperative_array(groups, states)
+        # Sense first: the guards and the law see the others where they are now.
+        logged = step % log_every == 0 or step == steps
+        team.sense_groups(groups, states, t, margin if logged else 0.0)
         for g, (group, state) in enumerate(zip(groups, states, strict=True)):
             for j, guard, before, after in group.settle(t, state, modes[g], z):
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
-        logged = step % log_every == 0 or step == steps
-        team.sense_groups(groups, states, t, margin if logged else 0.0)
         taus = [
             group.inputs(state, modes[g], z, t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
