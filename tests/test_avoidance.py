@@ -136,11 +136,13 @@ agents:
   - name: a
     model: {model}
     initial: {{q: [-1.0, 0.0, 0.0]}}
-    controller: {{type: pcd_ida_pbc, goal: {{s: [1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05, reduced_damping: [10.0, 1.0]}}
+    controller: {{type: pcd_ida_pbc, goal: {{s: [1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05,
+                  reduced_damping: [10.0, 1.0]}}
   - name: b
     model: {model}
     initial: {{q: [1.0, 0.05, 3.14159]}}
-    controller: {{type: pcd_ida_pbc, goal: {{s: [-1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05, reduced_damping: [10.0, 1.0]}}
+    controller: {{type: pcd_ida_pbc, goal: {{s: [-1.0, 0.0]}}, Q_s: 2.0, Q_r: 0.05,
+                  reduced_damping: [10.0, 1.0]}}
 """
 _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
 
@@ -166,7 +168,8 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
         ("{velocity_dependent: {max_deceleration: 0.0}}", _URDF_DDR, "max_deceleration"),
         (
             "{}",
-            "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05, half_track: 0.2}",
+            "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05,"
+            " half_track: 0.2}",
             "agents[0].model",
         ),
     ],
@@ -285,7 +288,7 @@ def test_arm_law_applies_the_full_repulsion_through_the_jacobian():
 
 @pytest.mark.parametrize("rotation", [0.0, 1.4])
 def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation):
-    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic here)."""
+    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic)."""
     from nhpbc.controllers import PcdController
     from nhpbc.models import DifferentialDriveModel
     from nhpbc.potentials.repulsive_potential import RepulsionPotential

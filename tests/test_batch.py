@@ -319,7 +319,12 @@ def test_box_bound_is_a_lower_bound_of_the_piece_distance():
 # -- robots to their own goals (PcdController) -----------------------------------
 
 
-def _goal_team(n: int = 12, law: dict | None = None, avoidance: dict | None = None) -> dict:
+def _goal_team(
+    n: int = 12,
+    law: dict | None = None,
+    avoidance: dict | None = None,
+    heading: float | None = None,
+) -> dict:
     data = scaling._ring("ddr", n, 1.0)
     data.pop("graph")
     rng = np.random.default_rng(1)
@@ -328,7 +333,7 @@ def _goal_team(n: int = 12, law: dict | None = None, avoidance: dict | None = No
         goal = (np.array(agent["initial"]["q"][:2]) * -0.5 + rng.normal(0, 0.3, 2)).tolist()
         agent["controller"] = {
             "type": "pcd_ida_pbc",
-            "goal": {"s": goal},
+            "goal": {"s": goal} if heading is None else {"s": goal, "r": [heading]},
             "Q_s": float(rng.uniform(0.5, 2.0)),
             "Q_r": 0.2,
             "reduced_damping": [8.0, 3.0],
@@ -347,20 +352,14 @@ GOAL_VARIANTS = {
         {"stall_escape": {"velocity_threshold": 0.5, "abeam_threshold": 0.3}},
         {"influence_distance": 0.9},
     ),
-    "heading goal r*": ({"goal": None, "Q_r_goal": 2.0}, None),
+    "heading goal r*": ({"Q_r_goal": 2.0}, None),
     "stall escape": ({"stall_escape": {"velocity_threshold": 0.5, "abeam_threshold": 0.3}}, None),
 }
 
 
 def _goal_fixture(name: str, n: int = 12):
     law, avoidance = copy.deepcopy(GOAL_VARIANTS[name])
-    data = _goal_team(n, law, avoidance)
-    if "goal" in law:
-        for agent in data["agents"]:
-            agent["controller"]["goal"] = {
-                "s": agent["controller"].get("goal_s", [1.0, 1.0]),
-                "r": [0.3],
-            }
+    data = _goal_team(n, law, avoidance, heading=0.3 if "Q_r_goal" in law else None)
     scenario = scenario_from_dict(data)
     return scenario, _Team(scenario.agents, scenario.options, scenario.avoidance, None)
 
@@ -510,3 +509,39 @@ def test_goal_group_run_with_avoidance_and_re_aiming_equals_the_per_agent_run():
             np.testing.assert_allclose(
                 getattr(b.agents[name], key), getattr(a.agents[name], key), atol=1e-9
             )
+
+
+@pytest.mark.parametrize("name", ["paper_single_robot", "pvtol_hover", "cart_pendulum_upright"])
+def test_continuous_logs_evaluated_at_once_equal_the_per_sample_logs(name, monkeypatch):
+    """A continuous run's logs of a batchable agent, all rows at once, against row by row."""
+    import nhpbc.simulation.simulator as simulator
+    from nhpbc.io import load_scenario
+
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
+    options = dataclasses.replace(scenario.options, duration=min(scenario.options.duration, 3.0))
+    team = _Team(scenario.agents, options, None, scenario.graph)
+    assert simulator._log_rows_batched(
+        team,
+        [
+            (
+                0.0,
+                team.initial_state(),
+                [
+                    a.controller.initial_mode(0.0, team.reduce(i, team.initial_state()))
+                    for i, a in enumerate(team.agents)
+                ],
+                [0] * len(team.agents),
+            )
+        ],
+    )  # at least one agent is evaluated at once
+    at_once = simulate(scenario.agents, options, graph=scenario.graph)
+    monkeypatch.setattr(simulator, "_log_rows_batched", lambda team, samples: {})
+    per_row = simulate(scenario.agents, options, graph=scenario.graph)
+    for agent, log in per_row.agents.items():
+        other = at_once.agents[agent]
+        for key in ("q", "nu", "p_t", "p", "tau", "H_d", "V_d", "constraint_residual"):
+            np.testing.assert_allclose(
+                getattr(other, key), getattr(log, key), rtol=1e-10, atol=1e-12, err_msg=key
+            )
+        np.testing.assert_array_equal(other.branch, log.branch)
+        np.testing.assert_allclose(other.matching_residual, log.matching_residual, atol=1e-10)

@@ -428,37 +428,6 @@ def test_avoidance_members_must_not_react(pvtol_team):
         group.attach_avoidance(Avoidance())
 
 
-def _build_groups(self: _Team, batch: str = "auto") -> list[AgentGroup]:
-    """_Team.build_groups with UnderactuatedGroup for every model class with ≥ 2 members."""
-    offsets = [sq.start for sq, _ in self.slices]
-    kinds: dict[Any, list[int]] = {}
-    for i, agent in enumerate(self.agents):
-        if UnderactuatedGroup.accepts(agent) and not self._reacts(i):
-            kinds.setdefault((type(agent.model), agent.model.n), []).append(i)
-    grouped: dict[int, AgentGroup] = {}
-    batched: set[int] = set()
-    for members in kinds.values():
-        if len(members) < 2:
-            continue
-        group = UnderactuatedGroup(
-            [self.agents[i] for i in members],
-            members,
-            [offsets[i] for i in members],
-            self.index,
-            self.dim,
-        )
-        grouped[members[0]] = group
-        batched.update(members)
-    groups: list[AgentGroup] = []
-    for i, agent in enumerate(self.agents):
-        if i in grouped:
-            groups.append(grouped[i])
-        elif i not in batched:
-            groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
-    self.batched = batched
-    return groups
-
-
 @pytest.mark.parametrize("make", [_pvtol_team, _cart_team])
 def test_batched_run_equals_the_per_agent_run(make, monkeypatch):
     """The whole sampled run: per-agent (batch = never, the reference) against the groups."""
@@ -470,12 +439,12 @@ def test_batched_run_equals_the_per_agent_run(make, monkeypatch):
     original = _Team.build_groups
     seen: list[str] = []
 
-    def patched(self: _Team, batch: str = "auto") -> list[AgentGroup]:
-        groups = _build_groups(self, batch) if batch != "never" else original(self, batch)
+    def spied(self: _Team, batch: str = "auto") -> list[AgentGroup]:
+        groups = original(self, batch)  # the simulator's own grouping
         seen.extend(type(g).__name__ for g in groups)
         return groups
 
-    monkeypatch.setattr(_Team, "build_groups", patched)
+    monkeypatch.setattr(_Team, "build_groups", spied)
     batched = simulate(
         scenario.agents, dataclasses.replace(options, batch="always"), graph=scenario.graph
     )

@@ -225,7 +225,7 @@ class Avoidance:
         self.safety_margin = float(safety_margin)
         index = {name: i for i, name in enumerate(self.names)}
         self.excluded = {tuple(sorted((index[a], index[b]))) for a, b in exclude}
-        self.repulsions = list(repulsions) if repulsions is not None else [None] * len(names)
+        self.repulsions = repulsions if repulsions is not None else [None] * len(names)
         self._base_influence = np.array([f.influence_distance for f in self.fields])
         self._decelerations = np.array(
             [np.inf if f.max_deceleration is None else f.max_deceleration for f in self.fields]
@@ -246,6 +246,17 @@ class Avoidance:
         self._others = [i for i in range(len(self.geometries)) if i not in pooled]
         self._parameters = _FieldParameters(self.fields)
         self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
+
+    @property
+    def repulsions(self) -> tuple[RepulsionPotential | None, ...]:
+        """Each agent's controller-side potential, or None for an agent that does not react."""
+        return self._repulsions
+
+    @repulsions.setter
+    def repulsions(self, values: Sequence[RepulsionPotential | None]) -> None:
+        # A tuple, so that the mask of reacting agents cannot go stale.
+        self._repulsions = tuple(values)
+        self._reacting = np.array([r is not None for r in self._repulsions], dtype=bool)
 
     # -- sensing ---------------------------------------------------------------
 
@@ -461,9 +472,8 @@ class Avoidance:
         batched group evaluates from the arrays) get no per-agent write.
         """
         contacts = self.sense(qs, qdots, margin)
-        reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
-        self.arrays = self._accumulate(contacts, reacting)
-        writes = reacting.copy()
+        self.arrays = self._accumulate(contacts)
+        writes = self._reacting.copy()
         skipped = np.fromiter(skip, dtype=np.int64)
         writes[skipped] = False
         for i in np.flatnonzero(writes).tolist():
@@ -497,9 +507,7 @@ class Avoidance:
             ),
         )
 
-    def _accumulate(
-        self, contacts: Sequence[Contact], reacting: npt.NDArray[np.bool_] | None = None
-    ) -> RepulsionArrays:
+    def _accumulate(self, contacts: Sequence[Contact]) -> RepulsionArrays:
         """Every agent's U_i, ∂U_i/∂q_i and Gauss–Newton Hessian, and the saturated triple.
 
         The same sums as :meth:`_repulsion`, in the same order (contact by
@@ -521,10 +529,7 @@ class Avoidance:
             speed[2 * k] = speed[2 * k + 1] = c.approach_speed
             grad[2 * k, : c.gradient_a.size] = c.gradient_a
             grad[2 * k + 1, : c.gradient_b.size] = c.gradient_b
-        if reacting is None:
-            # The builder attaches the repulsions after construction: read them now.
-            reacting = np.array([r is not None for r in self.repulsions], dtype=bool)
-        keep = np.flatnonzero(reacting[agent])
+        keep = np.flatnonzero(self._reacting[agent])
         if keep.size == 0:
             return arrays
         agent, rho, speed, grad = agent[keep], rho[keep], speed[keep], grad[keep]

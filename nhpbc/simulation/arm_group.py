@@ -404,22 +404,6 @@ class ArmGroup(AgentGroup):
         dH_dq = self._gravity(state) - self._coriolis(state)
         return state.qdot, tau - dH_dq
 
-    def attach_avoidance(self, avoidance: Any) -> None:
-        """Check that no member reacts to ``avoidance`` (the members stay obstacles to others).
-
-        Raises:
-            ValueError: a member has a repulsion (:meth:`accepts` refuses those).
-        """
-        repulsions = getattr(avoidance, "repulsions", None)
-        if repulsions is None:
-            return
-        reacting = [
-            agent.name
-            for agent, i in zip(self.agents, self.members.tolist(), strict=True)
-            if repulsions[i] is not None
-        ]
-        if reacting:
-            raise ValueError(f"ArmGroup members cannot react to avoidance: {reacting}")
 
     # -- law -------------------------------------------------------------------
 

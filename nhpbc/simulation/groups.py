@@ -97,6 +97,22 @@ class AgentGroup(ABC):
     def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
         """(q̇ [N, n], ṗ̃ [N, r]) under the inputs ``tau`` [N, m]."""
 
+    def attach_avoidance(self, avoidance: Any) -> None:
+        """Read the sensed repulsion; by default no member may react (they stay obstacles).
+
+        Groups whose law takes the repulsion (the wheeled ones) override this.
+
+        Raises:
+            ValueError: a member reacts to ``avoidance``.
+        """
+        reacting = [
+            agent.name
+            for agent, i in zip(self.agents, self.members.tolist(), strict=True)
+            if avoidance.repulsions[i] is not None
+        ]
+        if reacting:
+            raise ValueError(f"{type(self).__name__} members cannot react to avoidance: {reacting}")
+
     def write(self, dx: Array, qdot: Array, p_t_dot: Array) -> None:
         """Scatter the members' derivatives into the team derivative ``dx``."""
         dx[self.index_q] = qdot

@@ -957,33 +957,46 @@ def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str
     The rows of one agent are the members of a group (same law, one state
     per sample, each with its own mode): τ, H_d, V_d and the rest in one
     evaluation instead of one per sample. Agents in a team or with
-    avoidance keep the per-sample path (their law needs others' states).
+    avoidance keep the per-sample path (their law needs others' states), and
+    so do arms (their cost per row is Pinocchio's, batched or not).
     """
     from .batch import GoalModes, WheeledGoalGroup
+    from .underactuated_group import UnderactuatedGroup
 
     out: dict[int, dict[str, Array]] = {}
     rows = len(samples)
+    if rows == 0:
+        return out
     for i, agent in enumerate(team.agents):
-        if not WheeledGoalGroup.accepts(agent) or rows == 0:
+        if i in team.cooperative:
+            continue
+        modes: Any = [s[2][i] for s in samples]
+        if WheeledGoalGroup.accepts(agent):
+            kind: type[AgentGroup] = WheeledGoalGroup
+            modes = GoalModes.of(modes)
+        elif UnderactuatedGroup.accepts(agent):
+            kind = UnderactuatedGroup
+        else:
             continue
         sq, sp = team.slices[i]
         width = agent.model.n + agent.model.n - agent.model.k
         X = np.concatenate([np.concatenate([x[sq], x[sp]]) for _, x, _, _ in samples])
-        group = WheeledGoalGroup([agent] * rows, [i] * rows, np.arange(rows) * width)
+        group = kind([agent] * rows, [i] * rows, np.arange(rows) * width)  # type: ignore[call-arg]
         state = group.evaluate(X)
-        modes = GoalModes.of([s[2][i] for s in samples])
         tau = group.inputs(state, modes, None, 0.0)
         H_d, V_d = group.energies(state, modes)
+        _, nu = group.velocities(state)
         out[i] = {
-            "q": state.q,
-            "nu": state.nu,
-            "p_t": state.p_t,
+            "q": group.positions(state),
+            "nu": nu,
+            "p_t": group.reduced_momenta(state),
             "p": group.momenta(state),
             "tau": tau,
             "H_d": H_d,
             "V_d": V_d,
             "branch": group.branch_codes(modes),
             "residual": group.residuals(state),
+            "matching": group.matching(state, modes),
         }
     return out
 

@@ -529,22 +529,6 @@ class UnderactuatedGroup(AgentGroup):
         p_dot = arrays.input_force(c, s, tau) - arrays.potential_gradient(c, s)
         return state.p_t, p_dot
 
-    def attach_avoidance(self, avoidance: Any) -> None:
-        """Check that no member reacts to ``avoidance`` (the members stay obstacles to others).
-
-        Raises:
-            ValueError: a member has a repulsion (:meth:`accepts` refuses those).
-        """
-        repulsions = getattr(avoidance, "repulsions", None)
-        if repulsions is None:
-            return
-        reacting = [
-            agent.name
-            for agent, i in zip(self.agents, self.members.tolist(), strict=True)
-            if repulsions[i] is not None
-        ]
-        if reacting:
-            raise ValueError(f"UnderactuatedGroup members cannot react to avoidance: {reacting}")
 
     # -- the design's pieces, once per state -----------------------------------
 

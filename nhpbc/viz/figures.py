@@ -43,6 +43,17 @@ _STYLE = {
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
+#: How heading arrows are drawn (per agent, or for a whole team at once).
+_HEADING_ARROWS = {
+    "angles": "xy",
+    "scale_units": "xy",
+    "scale": 1.0,
+    "width": 0.006,
+    "headwidth": 4.0,
+    "headlength": 5.0,
+    "alpha": 0.8,
+}
+
 #: Above this many agents (or edges), figures draw them as collections with a count in
 #: place of a legend naming them.
 _MAX_LEGEND = 12
@@ -417,13 +428,7 @@ def _draw_agents(ax: Axes, arrays, meta, names: Sequence[str]) -> None:
             field[:, 2],
             field[:, 3],
             color=arrow_colors,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.006,
-            headwidth=4.0,
-            headlength=5.0,
-            alpha=0.8,
+            **_HEADING_ARROWS,
         )
     if circles:
         x, y, radius = np.array(circles).T
@@ -491,13 +496,7 @@ def _draw_path(ax, q: np.ndarray, color: str, label: str) -> None:
             length * np.cos(q[marks, 2]),
             length * np.sin(q[marks, 2]),
             color=color,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.006,
-            headwidth=4.0,
-            headlength=5.0,
-            alpha=0.8,
+            **_HEADING_ARROWS,
         )
 
 
