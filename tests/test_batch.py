@@ -18,8 +18,7 @@ import pytest
 
 from nhpbc.io import scenario_from_dict
 from nhpbc.simulation import simulate
-from nhpbc.simulation.batch import WheeledTeamGroup
-from nhpbc.simulation.groups import PerAgentGroup
+from nhpbc.simulation.groups import FamilyGroup, PerAgentGroup
 from nhpbc.simulation.simulator import SimulationOptions, _Team, log_rate_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,7 +92,7 @@ def _random_state(team: _Team, rng: np.random.Generator, spread: float = 0.35) -
 def test_group_equals_the_per_agent_path_at_random_states(name):
     scenario, team = _fixture(VARIANTS[name])
     batched = team.build_groups("always")
-    assert len(batched) == 1 and isinstance(batched[0], WheeledTeamGroup)
+    assert len(batched) == 1 and isinstance(batched[0], FamilyGroup)
     single = team.build_groups("never")
     assert all(isinstance(g, PerAgentGroup) for g in single)
     group = batched[0]
@@ -148,11 +147,11 @@ def test_group_guards_match_the_per_agent_guards():
         s_single = [g.evaluate(x) for g in single]
         z = team.cooperative_array(single, s_single)
         modes = group.initial_modes(0.0, s_batch)
-        made = group.settle(0.0, s_batch, modes, z)
+        _, made = group.settle(0.0, s_batch, modes, z)
         expected = []
         for j, (g, s) in enumerate(zip(single, s_single, strict=True)):
             m = g.initial_modes(0.0, s)
-            if g.settle(0.0, s, m, z):
+            if g.settle(0.0, s, m, z)[1]:
                 expected.append(j)
         assert [j for j, *_ in made] == expected
         fired += len(expected)
@@ -201,7 +200,7 @@ def test_a_member_reads_only_its_neighbours_z():
 def test_auto_batches_groups_of_two_or_more_and_keeps_a_lone_agent_per_agent():
     scenario, team = _fixture({}, n=12)
     groups = team.build_groups("auto")
-    assert len(groups) == 1 and isinstance(groups[0], WheeledTeamGroup) and len(groups[0]) == 12
+    assert len(groups) == 1 and isinstance(groups[0], FamilyGroup) and len(groups[0]) == 12
     scenario, team = _goal_fixture("stall escape", n=1)
     assert isinstance(team.build_groups("auto")[0], PerAgentGroup)
     assert not isinstance(team.build_groups("always")[0], PerAgentGroup)
@@ -365,33 +364,18 @@ def _goal_fixture(name: str, n: int = 12):
 
 
 def _per_agent_modes(group, modes):
-    from nhpbc.controllers.pcd_controller import HOLD, REAIM, PcdMode
-    from nhpbc.potentials.potential import SumPotential
-    from nhpbc.potentials.quadratic_potential import QuadraticPotential
+    from nhpbc.controllers.pcd_controller import PcdMode
 
-    out = []
-    for j, c in enumerate(group.controllers):
-        branch = int(modes.branch[j])
-        if branch == HOLD:
-            out.append([PcdMode(HOLD, c._hold)])
-        elif branch == REAIM:
-            aim = np.array([modes.aim[j]])
-            potential = QuadraticPotential(c.Q_aim, aim, range(2, 3), 3)
-            if getattr(c, "repulsion_term", None) is not None:
-                potential = SumPotential([potential, c.repulsion_term])
-            out.append([PcdMode(REAIM, potential, aim)])
-        else:
-            out.append([PcdMode(1, c.potential)])
-    return out
+    return [[PcdMode(np.asarray(modes.branch[j]), modes.aim[j])] for j in range(len(group))]
 
 
 @pytest.mark.parametrize("name", list(GOAL_VARIANTS))
 def test_goal_group_equals_the_per_agent_path(name):
-    from nhpbc.simulation.batch import GoalModes, WheeledGoalGroup
+    from nhpbc.controllers.pcd_controller import PcdMode
 
     scenario, team = _goal_fixture(name)
     group = team.build_groups("always")[0]
-    assert isinstance(group, WheeledGoalGroup) and len(group) == 12
+    assert isinstance(group, FamilyGroup) and len(group) == 12
     single = team.build_groups("never")
     rng = np.random.default_rng(11)
     for _ in range(6):
@@ -401,7 +385,8 @@ def test_goal_group_equals_the_per_agent_path(name):
             branch = rng.choice([1, 2], len(group))
         if "escape" in name:
             branch = rng.choice([1, 3], len(group))
-        modes = GoalModes(branch, np.where(branch == 3, rng.uniform(-3, 3, len(group)), np.nan))
+        aim = np.where(branch == 3, rng.uniform(-3, 3, len(group)), np.nan)
+        modes = PcdMode(branch, aim[:, None])
         s_batch = group.evaluate(x)
         s_single = [g.evaluate(x) for g in single]
         if team.avoidance is not None:
@@ -420,7 +405,7 @@ def test_goal_group_equals_the_per_agent_path(name):
             assert H_b[j] == pytest.approx(H[0], rel=1e-12, abs=1e-12)
             assert V_b[j] == pytest.approx(V[0], rel=1e-12, abs=1e-12)
             assert np.array_equal(group.branch_codes(modes)[j : j + 1], g.branch_codes(m))
-        guards = group._guards(s_batch, modes)
+        guards = group._guards(0.0, s_batch, modes, None)
         for j, (g, s, m) in enumerate(zip(single, s_single, per_agent, strict=True)):
             np.testing.assert_allclose(guards[j], g.guards(0.0, s, m[0], None), atol=1e-12)
 

@@ -192,7 +192,8 @@ def test_stall_escape_aims_along_g():
     guards = law.compute_guards(0.0, state, mode)
     assert guards[1] > 0  # at rest, abeam, away from the goal
     aim = law.transition(0.0, state, mode, 1)
-    target = aim.potential.target
+    assert int(aim.branch) == 3  # re-aim
+    target = aim.aim
     assert np.isclose(abs(np.cos(target[0])), 0.0, atol=1e-6)  # heading ±π/2: along g
 
 

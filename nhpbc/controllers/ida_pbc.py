@@ -35,9 +35,9 @@ from scipy.linalg import null_space
 
 from ..checks import as_matrix, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
-from ..linalg import solve
+from ..linalg import mtv, mv, quadratic, solve, transpose
 from ..models.model import ConstrainedModel, ReducedState
-from ..potentials.potential import Potential, SumPotential
+from ..potentials.potential import Potential
 from ..potentials.repulsive_potential import RepulsionPotential
 from .controller import Array, Controller, DesiredEnergy
 
@@ -147,7 +147,6 @@ class IdaPbcController(Controller):
             self.J = check_skew(as_matrix(interconnection, r, "J"), "J")
         self._has_J = bool(np.any(self.J))
         self.repulsion: RepulsionPotential | None = None
-        self._with_repulsion: dict[int, SumPotential] = {}
 
     # -- avoidance -----------------------------------------------------------
 
@@ -170,18 +169,6 @@ class IdaPbcController(Controller):
                 "set it to 0 for this agent in avoidance.agents",
             )
         self.repulsion = repulsion
-        self._with_repulsion = {}
-
-    def _desired_potential(self, mode: Any) -> Potential:
-        """V_d of ``mode``, plus the sensed repulsion when avoidance is on."""
-        V = self.potential_for(mode)
-        if self.repulsion is None:
-            return V
-        total = self._with_repulsion.get(id(V))
-        if total is None or total.terms[0] is not V:
-            total = SumPotential([V, self.repulsion])
-            self._with_repulsion[id(V)] = total
-        return total
 
     # -- pieces that hybrid subclasses vary by mode ------------------------
 
@@ -189,8 +176,22 @@ class IdaPbcController(Controller):
         """V_d in ``mode``; a smooth law has one potential."""
         return self.potential
 
+    def desired_potential_gradient(self, q: Array, mode: Any = None) -> Array:
+        """∂V_d/∂q [..., n] in ``mode``, the sensed repulsion included."""
+        gradient = self.potential_for(mode).compute_gradient(q)
+        if self.repulsion is not None:
+            gradient = gradient + self.repulsion.compute_gradient(q)
+        return gradient
+
+    def desired_potential_value(self, q: Array, mode: Any = None) -> Array:
+        """V_d [...] in ``mode``, the sensed repulsion included."""
+        value = self.potential_for(mode).compute_value(q)
+        if self.repulsion is not None:
+            value = value + self.repulsion.compute_value(q)
+        return value
+
     def interconnection_for(self, state: ReducedState) -> Array:
-        """J at ``state``."""
+        """J at ``state`` [..., n - k, n - k] (no batch axes when constant)."""
         if self._J_function is not None:
             return self._J_function(state)
         return self.J
@@ -203,64 +204,82 @@ class IdaPbcController(Controller):
         if self._M_d_function is not None:
             M_d, dM_d = self._M_d_function(state.q)
             w = solve(M_d, state.p_t)
-            r = w.size
-            return DesiredKinetic(M_d, w, -0.5 * (w @ dM_d.reshape(r, -1)).reshape(r, -1).T @ w)
+            # ∂(½ p̃ᵀ M_d⁻¹ p̃)/∂q_l = -½ wᵀ (∂M_d/∂q_l) w.
+            return DesiredKinetic(M_d, w, -0.5 * np.einsum("...a,...abl,...b->...l", w, dM_d, w))
         assert self.M_d is not None and self.M_d_inv is not None
-        return DesiredKinetic(self.M_d, self.M_d_inv @ state.p_t, np.zeros(self.model.n))
+        return DesiredKinetic(self.M_d, mv(self.M_d_inv, state.p_t), np.zeros(state.q.shape))
 
     def _shaped(self, state: ReducedState, M_d: Array, force: Array) -> Array:
         """M_d M̃⁻¹ force (the identity map when M_d = M̃)."""
         if self._plant_inertia:
             return force
-        return M_d @ solve(state.M_t, force)
+        return mv(M_d, solve(state.M_t, force))
 
     # -- the law -------------------------------------------------------------
 
     def compute_input(self, state: ReducedState, mode: Any = None) -> Array:
-        """τ of paper eq. feedback_law."""
+        """τ [..., m] of paper eq. feedback_law."""
+        return self.compute_input_from_gradient(
+            state, self.desired_potential_gradient(state.q, mode)
+        )
+
+    def compute_input_from_gradient(self, state: ReducedState, dVd_dq: Array) -> Array:
+        """τ [..., m] of paper eq. feedback_law for a given ∂V_d/∂q [..., n].
+
+        The one implementation of the law: :meth:`compute_input` gives it the
+        gradient of the mode's V_d, team laws the gradient of their network
+        potential.
+        """
         M_d, w, kinetic = self.desired_kinetic(state)
-        dHd_dq = self._desired_potential(mode).compute_gradient(state.q) + kinetic
-        S_T = state.S.T
-        F_t = state.F_t
-        force = S_T @ state.dH_dq - self._shaped(state, M_d, S_T @ dHd_dq) - state.Y @ state.nu
+        S, F_t = state.S, state.F_t
+        force = (
+            mtv(S, state.dH_dq)
+            - self._shaped(state, M_d, mtv(S, dVd_dq + kinetic))
+            - mv(state.Y, state.nu)
+        )
         if self._J_function is not None or self._has_J:
-            force = force + self.interconnection_for(state) @ w
+            force = force + mv(self.interconnection_for(state), w)
         if self.B is not None:
             # F̃ τ = force - B w: one solve for both terms (F̃ is square here).
-            return solve(F_t, force - self.B @ w)
-        if F_t.shape[0] == F_t.shape[1]:
+            return solve(F_t, force - mv(self.B, w))
+        if F_t.shape[-2] == F_t.shape[-1]:
             tau = solve(F_t, force)
         else:
-            tau = solve(F_t.T @ F_t, F_t.T @ force)
+            tau = solve(transpose(F_t) @ F_t, mtv(F_t, force))
         assert self.K_v is not None
-        return tau - self.K_v @ (F_t.T @ w)
+        return tau - mv(self.K_v, mtv(F_t, w))
 
     def desired_dynamics(self, state: ReducedState, mode: Any = None) -> tuple[Array, Array]:
         """(q̇, ṗ̃) of the desired closed loop, paper eq. ham_desired_eom."""
         M_d, w, kinetic = self.desired_kinetic(state)
-        dHd_dq = self._desired_potential(mode).compute_gradient(state.q) + kinetic
-        qdot = state.S @ solve(state.M_t, M_d @ w)
-        p_t_dot = -self._shaped(state, M_d, state.S.T @ dHd_dq)
-        p_t_dot = p_t_dot + (self.interconnection_for(state) - self.reduced_damping(state)) @ w
+        dHd_dq = self.desired_potential_gradient(state.q, mode) + kinetic
+        qdot = mv(state.S, solve(state.M_t, mv(M_d, w)))
+        p_t_dot = -self._shaped(state, M_d, mtv(state.S, dHd_dq))
+        p_t_dot = p_t_dot + mv(self.interconnection_for(state) - self.reduced_damping(state), w)
         return qdot, p_t_dot
 
     def reduced_damping(self, state: ReducedState) -> Array:
-        """F̃ K_v F̃^T [n - k, n - k] at ``state``."""
+        """F̃ K_v F̃^T [..., n - k, n - k] at ``state``."""
         if self.K_v is not None:
-            return state.F_t @ self.K_v @ state.F_t.T
+            return state.F_t @ self.K_v @ transpose(state.F_t)
         assert self.B is not None
         return self.B
 
     def compute_energy(self, state: ReducedState, mode: Any = None) -> DesiredEnergy:
-        """H_d = ½ p̃^T M_d^{-1} p̃ + V_d (paper eq. ham_desired_ham)."""
-        V_d = self._desired_potential(mode).compute_value(state.q)
-        w = self.desired_kinetic(state).w
-        return DesiredEnergy(float(0.5 * state.p_t @ w + V_d), V_d)
+        """H_d = ½ p̃^T M_d^{-1} p̃ + V_d (paper eq. ham_desired_ham), over the batch."""
+        return self.compute_energy_from_potential(
+            state, self.desired_potential_value(state.q, mode)
+        )
 
-    def compute_energy_rate(self, state: ReducedState, mode: Any = None) -> float:
-        """dH_d/dt of the desired loop: -w^T F̃ K_v F̃^T w (≤ 0)."""
+    def compute_energy_from_potential(self, state: ReducedState, V_d: Array) -> DesiredEnergy:
+        """H_d for a given V_d [...] (team laws give their network potential's)."""
         w = self.desired_kinetic(state).w
-        return -float(w @ self.reduced_damping(state) @ w)
+        return DesiredEnergy(0.5 * np.sum(state.p_t * w, axis=-1) + V_d, V_d)
+
+    def compute_energy_rate(self, state: ReducedState, mode: Any = None) -> Array:
+        """dH_d/dt of the desired loop: -w^T F̃ K_v F̃^T w (≤ 0) [...]."""
+        w = self.desired_kinetic(state).w
+        return -quadratic(self.reduced_damping(state), w)
 
     def compute_matching_residuals(
         self, state: ReducedState, mode: Any = None
@@ -277,7 +296,7 @@ class IdaPbcController(Controller):
         kinetic = S_T @ (2.0 * (state.dH_dq - state.dV_dq))
         kinetic = kinetic - self._shaped(state, M_d, S_T @ (2.0 * kinetic_d))
         kinetic = kinetic - 2.0 * state.Y @ state.nu + 2.0 * self.interconnection_for(state) @ w
-        dVd_dq = self._desired_potential(mode).compute_gradient(state.q)
+        dVd_dq = self.desired_potential_gradient(state.q, mode)
         potential = S_T @ state.dV_dq - self._shaped(state, M_d, S_T @ dVd_dq)
         return MatchingResiduals(annihilator @ kinetic, annihilator @ potential)
 

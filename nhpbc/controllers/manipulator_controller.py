@@ -33,6 +33,9 @@ from .ida_pbc import DesiredInertiaFunction, IdaPbcController
 class ManipulatorController(IdaPbcController):
     """Joint- or task-space IDA-PBC of a :class:`PinocchioModel`."""
 
+    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
+    batchable = False
+
     def __init__(
         self,
         model: PinocchioModel,
@@ -121,11 +124,7 @@ class ManipulatorController(IdaPbcController):
         if not self._plant_inertia:
             return super().compute_input(state, mode)
         assert self.K_v is not None
-        return (
-            state.dV_dq
-            - self._desired_potential(mode).compute_gradient(state.q)
-            - self.K_v @ state.nu
-        )
+        return state.dV_dq - self.desired_potential_gradient(state.q, mode) - self.K_v @ state.nu
 
     def compute_task_point(self, q: Array) -> Array | None:
         """World position of the goal frame (the end effector)."""

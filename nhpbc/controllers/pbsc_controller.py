@@ -73,6 +73,9 @@ class PbscMode(NamedTuple):
 class PbscController(IdaPbcController):
     """Reconstructed PBSC baseline (see module docstring)."""
 
+    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
+    batchable = False
+
     guard_names = ("stall_switch",)
 
     def __init__(

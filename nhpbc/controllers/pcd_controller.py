@@ -29,7 +29,6 @@ each mode it does not rise.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -39,6 +38,7 @@ from scipy.optimize import minimize
 
 from ..checks import as_matrix, as_vector, check_positive, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError
+from ..linalg import mtv, mv, quadratic
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
 from ..potentials.potential import Potential, SumPotential
@@ -108,11 +108,15 @@ def wrap(angle: Array) -> Array:
 
 
 class PcdMode(NamedTuple):
-    """Mode of the proposed controller."""
+    """Mode of the proposed controller, over the batch (a member per entry).
 
-    branch: int  #: STEER (1), HOLD (2) or REAIM (3)
-    potential: Potential  #: V_d in this mode
-    aim: Array | None = None  #: r_a, the heading being re-aimed to (REAIM only)
+    The potential of each branch is the controller's: branch 1 its steering
+    potential, branch 2 V_ds + the hold term, branch 3 the re-aim potential
+    around ``aim``.
+    """
+
+    branch: npt.NDArray[np.int64]  #: STEER (1), HOLD (2) or REAIM (3) [...]
+    aim: Array  #: r_a, the r being re-aimed to [..., p] (NaN outside REAIM)
 
 
 def _block_diagonal(upper: Array, lower: Array) -> Array:
@@ -124,7 +128,7 @@ def _block_diagonal(upper: Array, lower: Array) -> Array:
 
 
 def pcd_goal_error(model: PcdModel, goal_s: Array, goal_r: Array | None, q: Array) -> GoalError:
-    """‖s - s*‖ and, with an orientation goal, max |wrap(r - r*)|."""
+    """‖s - s*‖ and, with an orientation goal, max |wrap(r - r*)| (one agent)."""
     n_s = model.n_s
     position = float(np.linalg.norm(q[:n_s] - goal_s))
     if goal_r is None:
@@ -157,9 +161,7 @@ def check_block_damping(controller: IdaPbcController, field: str, samples: int =
             )
 
 
-def gyroscopic_interconnection(
-    model: PcdModel, base: Array, repulsion: Potential, gain: float, reference: float
-) -> Callable[[ReducedState], Array]:
+class GyroscopicInterconnection:
     r"""J(q) = J₀ + γ σ(q) E: a skew coupling of forward speed and turn rate near others.
 
     Pure APF has equilibria where fields balance — two robots head-on stop
@@ -176,23 +178,29 @@ def gyroscopic_interconnection(
 
     Only for one free direction and one r (a wheeled base): n - k = 2.
     """
-    if model.n - model.k != 2 or model.n_r != 1:
-        raise ConfigurationError(
-            "avoidance.gyroscopic",
-            "needs one forward speed and one turn rate (a wheeled base)",
-            "set gyroscopic to 0 for this agent",
-        )
-    E = np.array([[0.0, -1.0], [1.0, 0.0]])
 
-    def interconnection(state: ReducedState) -> Array:
-        sigma = min(1.0, repulsion.compute_value(state.q) / reference)
-        return base + (gain * sigma) * E
+    def __init__(
+        self, model: PcdModel, base: Array, repulsion: Potential, gain: float, reference: float
+    ) -> None:
+        """J₀ = ``base`` [2, 2], U_i = ``repulsion``, γ = ``gain``, U_ref = ``reference``."""
+        if model.n - model.k != 2 or model.n_r != 1:
+            raise ConfigurationError(
+                "avoidance.gyroscopic",
+                "needs one forward speed and one turn rate (a wheeled base)",
+                "set gyroscopic to 0 for this agent",
+            )
+        self.base = base
+        self.repulsion = repulsion
+        self.gain = gain
+        self.reference = reference
 
-    # What a batched evaluation of the same law needs (nhpbc.simulation.batch).
-    interconnection.gain = gain  # type: ignore[attr-defined]
-    interconnection.reference = reference  # type: ignore[attr-defined]
-    interconnection.base = base  # type: ignore[attr-defined]
-    return interconnection
+    def __call__(self, state: ReducedState) -> Array:
+        """J [..., 2, 2] at ``state``."""
+        sigma = self.gain * np.minimum(1.0, self.repulsion.compute_value(state.q) / self.reference)
+        J = np.zeros(np.shape(sigma) + (2, 2)) + self.base
+        J[..., 0, 1] -= sigma
+        J[..., 1, 0] += sigma
+        return J
 
 
 class PcdController(IdaPbcController):
@@ -338,96 +346,157 @@ class PcdController(IdaPbcController):
         self._build_branches(SumPotential([V_ds, repulsion]), SumPotential([V_ds, steering]))
         if gyroscopic:
             base = self.J.copy()
-            self._J_function = gyroscopic_interconnection(
+            self._J_function = GyroscopicInterconnection(
                 self.pcd_model, base, repulsion, gyroscopic, reference
             )
 
     # -- hybrid structure ----------------------------------------------------
 
     def initial_mode(self, t: float, state: ReducedState) -> PcdMode:
-        """Start in branch 1."""
-        return PcdMode(STEER, self.potential)
+        """Start in branch 1, every member."""
+        batch = state.q.shape[:-1]
+        return PcdMode(
+            np.full(batch, STEER, dtype=np.int64), np.full(batch + (self.pcd_model.n_r,), np.nan)
+        )
+
+    def _branches(self, mode: PcdMode | None) -> list[tuple[int, npt.NDArray[np.bool_] | None]]:
+        """(branch, mask) of every branch some member is in (mask None: all of them)."""
+        if mode is None:
+            return [(STEER, None)]
+        branch = mode.branch
+        present = [b for b in (STEER, HOLD, REAIM) if np.any(branch == b)]
+        if len(present) == 1:
+            return [(present[0], None)]
+        return [(b, branch == b) for b in present]
+
+    def _reaim_potential(self, q: Array, aim: Array, gradient: bool) -> Array:
+        """Branch 3: ½ (r - r_a)ᵀ Q_a (r - r_a) (+ U_i), value [...] or gradient [..., n]."""
+        n_s = self.pcd_model.n_s
+        error = q[..., n_s:] - aim
+        repulsion = getattr(self, "repulsion_term", None)
+        if not gradient:
+            value = 0.5 * quadratic(self.Q_aim, error)
+            return value if repulsion is None else value + repulsion.compute_value(q)
+        out = np.zeros(error.shape[:-1] + (self.model.n,))
+        out[..., n_s:] = mv(self.Q_aim, error)
+        return out if repulsion is None else out + repulsion.compute_gradient(q)
+
+    def _by_branch(self, q: Array, mode: PcdMode | None, gradient: bool) -> Array:
+        """V_d (or ∂V_d/∂q) of each member's branch."""
+        result: Array | None = None
+        for branch, mask in self._branches(mode):
+            if branch == REAIM:
+                assert mode is not None
+                part = self._reaim_potential(q, mode.aim, gradient)
+            else:
+                potential = self.potential if branch == STEER else self._hold
+                assert potential is not None
+                part = potential.compute_gradient(q) if gradient else potential.compute_value(q)
+            if mask is None:
+                return part
+            where = mask[..., None] if gradient else mask
+            result = part * where if result is None else np.where(where, part, result)
+        assert result is not None
+        return result
+
+    def desired_potential_gradient(self, q: Array, mode: PcdMode | None = None) -> Array:
+        """∂V_d/∂q [..., n] of each member's branch."""
+        return self._by_branch(q, mode, gradient=True)
+
+    def desired_potential_value(self, q: Array, mode: PcdMode | None = None) -> Array:
+        """V_d [...] of each member's branch."""
+        return self._by_branch(q, mode, gradient=False)
 
     def potential_for(self, mode: PcdMode | None) -> Potential:
-        """V_d of the current branch."""
-        return self.potential if mode is None else mode.potential
+        """V_d of branch 1 or 2 for one agent (the re-aim branch is evaluated directly)."""
+        if mode is None or int(mode.branch) == STEER:
+            return self.potential
+        if int(mode.branch) == HOLD and self._hold is not None:
+            return self._hold
+        raise ValueError("the re-aim branch has no fixed potential object")
 
-    def branch_code(self, mode: PcdMode) -> int:
-        """1, 2 or 3 (re-aim)."""
+    def branch_code(self, mode: PcdMode) -> npt.NDArray[np.int64]:
+        """1, 2 or 3 (re-aim), per member."""
         return mode.branch
 
     def compute_goal_error(self, q: Array) -> GoalError:
         """‖s - s*‖ and, with an orientation goal, |r - r*|."""
         return pcd_goal_error(self.pcd_model, self.goal_s, self.goal_r, q)
 
-    def _alignment(self, state: ReducedState) -> tuple[float, Array]:
-        """|cos| of the angle between the free directions D_s and g, and g."""
+    def _alignment(self, state: ReducedState) -> tuple[Array, Array]:
+        """|cos| [...] of the angle between the free directions D_s and g, and g [..., n_s]."""
         n_s = self.pcd_model.n_s
-        g = self.shaping.compute_gradient(state.q)[:n_s]
-        D_s = state.S[:n_s, : n_s - self.model.k]
-        norm_g = float(np.linalg.norm(g))
-        if norm_g == 0.0:
-            return 1.0, g
-        return float(np.linalg.norm(D_s.T @ g) / (np.linalg.norm(D_s, 2) * norm_g)), g
+        g = self.shaping.compute_gradient(state.q)[..., :n_s]
+        D_s = state.S[..., :n_s, : n_s - self.model.k]
+        norm_g = np.linalg.norm(g, axis=-1)
+        along = np.linalg.norm(mtv(D_s, g), axis=-1)
+        scale = np.linalg.norm(D_s, ord=2, axis=(-2, -1)) * norm_g
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cosine = np.where(norm_g == 0.0, 1.0, along / np.where(scale == 0.0, 1.0, scale))
+        return cosine, g
 
     def compute_guards(self, t: float, state: ReducedState, mode: PcdMode) -> Array:
-        """Guard 0: branch 1 → 2; guard 1: stall (→ re-aim); guard 2: aligned (→ 1)."""
+        """Guard 0: branch 1 → 2; guard 1: stall (→ re-aim); guard 2: aligned (→ 1) [..., 3]."""
         n_s = self.pcd_model.n_s
-        distance = float(np.linalg.norm(state.q[:n_s] - self.goal_s))
-        guards = np.full(3, -1.0)
-        if mode.branch != HOLD and self._hold is not None:
-            speed = float(np.linalg.norm(state.qdot[:n_s]))
-            guards[0] = min(
+        q, branch = state.q, mode.branch
+        distance = np.linalg.norm(q[..., :n_s] - self.goal_s, axis=-1)
+        guards = np.full(distance.shape + (3,), -1.0)
+        if self._hold is not None:
+            speed = np.linalg.norm(state.qdot[..., :n_s], axis=-1)
+            switch = np.minimum(
                 self.switch.position_threshold - distance, self.switch.velocity_threshold - speed
             )
+            guards[..., 0] = np.where(branch != HOLD, switch, -1.0)
         escape = self.stall_escape
-        if escape is not None and mode.branch in (STEER, REAIM):
+        if escape is not None and np.any((branch == STEER) | (branch == REAIM)):
             cosine, _ = self._alignment(state)
-            if mode.branch == STEER:
-                guards[1] = min(
-                    escape.velocity_threshold - float(np.linalg.norm(state.nu)),
+            stall = np.minimum(
+                np.minimum(
+                    escape.velocity_threshold - np.linalg.norm(state.nu, axis=-1),
                     escape.abeam_threshold - cosine,
-                    distance - escape.min_distance,
-                )
-            else:
-                rate = float(np.linalg.norm(state.qdot[n_s:]))
-                # Back to branch 1 once aligned with g, or once the heading has
-                # settled at its aim r_a: g may have changed since r_a was chosen
-                # (another robot's field came and went), and r_a then no longer
-                # aligns exactly; waiting for 0.999 would hold the robot forever.
-                settled = -1.0
-                if mode.aim is not None:
-                    settled = 1e-3 - float(np.max(np.abs(wrap(state.q[n_s:] - mode.aim))))
-                guards[2] = min(
-                    max(cosine - escape.aligned_threshold, settled),
-                    escape.rate_threshold - rate,
-                )
+                ),
+                distance - escape.min_distance,
+            )
+            guards[..., 1] = np.where(branch == STEER, stall, -1.0)
+            rate = np.linalg.norm(state.qdot[..., n_s:], axis=-1)
+            # Back to branch 1 once aligned with g, or once the heading has
+            # settled at its aim r_a: g may have changed since r_a was chosen
+            # (another robot's field came and went), and r_a then no longer
+            # aligns exactly; waiting for 0.999 would hold the robot forever.
+            with np.errstate(invalid="ignore"):
+                settled = 1e-3 - np.max(np.abs(wrap(q[..., n_s:] - mode.aim)), axis=-1)
+            settled = np.where(np.isnan(settled), -1.0, settled)
+            aligned = np.minimum(
+                np.maximum(cosine - escape.aligned_threshold, settled),
+                escape.rate_threshold - rate,
+            )
+            guards[..., 2] = np.where(branch == REAIM, aligned, -1.0)
         return guards
 
-    def transition(self, t: float, state: ReducedState, mode: PcdMode, guard: int) -> PcdMode:
-        """Enter branch 2, start re-aiming, or return to branch 1."""
-        if guard == 0:
-            assert self._hold is not None
-            return PcdMode(HOLD, self._hold)
-        if guard == 1:
-            r_aim = self._aim(state)
-            aim = QuadraticPotential(
-                self.Q_aim, r_aim, range(self.pcd_model.n_s, self.model.n), self.model.n
-            )
-            if getattr(self, "repulsion_term", None) is not None:
-                return PcdMode(REAIM, SumPotential([aim, self.repulsion_term]), r_aim)
-            return PcdMode(REAIM, aim, r_aim)
-        return PcdMode(STEER, self.potential)
+    def transition(
+        self, t: float, state: ReducedState, mode: PcdMode, guard: int | npt.NDArray[np.int64]
+    ) -> PcdMode:
+        """Enter branch 2, start re-aiming, or return to branch 1, per member (-1: stay)."""
+        guard = np.asarray(guard)
+        branch = np.where(guard == 0, HOLD, mode.branch)
+        branch = np.where(guard == 1, REAIM, branch)
+        branch = np.where(guard == 2, STEER, branch)
+        aim = np.where((guard == 0)[..., None] | (guard == 2)[..., None], np.nan, mode.aim)
+        if np.any(guard == 1):
+            aim = np.array(aim, dtype=float)
+            _, g = self._alignment(state)
+            n_s = self.pcd_model.n_s
+            for index in np.argwhere(guard == 1) if guard.ndim else [()]:
+                aim[tuple(index)] = self._aim(g[tuple(index)], state.q[tuple(index)][n_s:])
+        return PcdMode(branch.astype(np.int64), aim)
 
-    def _aim(self, state: ReducedState) -> Array:
-        """r_a: the r nearest to the current one whose free directions line up with g."""
+    def _aim(self, g: Array, r0: Array) -> Array:
+        """r_a: the r nearest to ``r0`` [p] whose free directions line up with ``g`` [n - p]."""
         model = self.pcd_model
-        _, g = self._alignment(state)
         g_hat = g / np.linalg.norm(g)
-        r0 = state.q[model.n_s :]
 
         def misalignment(r: Array) -> float:
-            A_s = model.constraint_matrix_s(r)
+            A_s = model.constraint_matrix_s(r).reshape(model.n_s, model.k)
             return float(np.sum((A_s.T @ g_hat) ** 2) / np.sum(A_s**2))
 
         # The current r is a critical point (abeam): start on both sides of it.

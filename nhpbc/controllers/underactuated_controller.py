@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from ..checks import as_matrix, as_vector, check_positive_definite
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
-from ..linalg import solve
+from ..linalg import solve, solve_columns
 from ..models.model import ConstrainedModel, ReducedState
 from ..potentials.potential import Potential
 from .controller import Array, GoalError
@@ -117,6 +117,9 @@ class _CooperativePotential(Potential):
 class UnderactuatedController(IdaPbcController):
     """IDA-PBC with a design's M_d(q), J(q, p), V_s, and a potential and damping on z."""
 
+    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
+    batchable = False
+
     def __init__(
         self,
         model: ConstrainedModel,
@@ -182,7 +185,7 @@ class UnderactuatedController(IdaPbcController):
             q = self.design.sample(rng)
             M_d, _ = self.design.desired_inertia(q)
             _, Psi = self.design.cooperative_variable(q)
-            shaped = M_d @ solve(self.model.mass_matrix(q), Psi)
+            shaped = M_d @ solve_columns(self.model.mass_matrix(q), Psi)
             residual = float(np.max(np.abs(self.design.annihilator(q) @ shaped)))
             worst = max(worst, residual)
             if residual > tol:

@@ -163,7 +163,9 @@ def build_avoidance(
         if not reacting[i]:
             repulsions.append(None)
             continue
-        repulsion = RepulsionPotential(geometries[i].n, provider=avoidance.make_provider(i))
+        repulsion = RepulsionPotential(
+            geometries[i].n, provider=avoidance.make_provider(i), source=avoidance, row=i
+        )
         if spec.steering_rotation and getattr(agent.controller, "wheeled_avoidance", False):
             c, s = np.cos(spec.steering_rotation), np.sin(spec.steering_rotation)
             repulsion.steering.rotation = np.array([[c, -s], [s, c]])

@@ -14,7 +14,6 @@ is still simulated exactly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,27 +86,27 @@ class DifferentialDriveModel(RollingModel):
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """M(θ) for a centre of mass at (d, e) in the body frame."""
         par = self.parameters
-        c, s = np.cos(q[2]), np.sin(q[2])
-        m13 = -(self._md * s + self._me * c)
-        m23 = self._md * c - self._me * s
-        return np.array(
-            [[par.mass, 0.0, m13], [0.0, par.mass, m23], [m13, m23, par.inertia]],
-            dtype=np.result_type(q, float),
-        )
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        M = np.zeros(theta.shape + (3, 3), dtype=np.result_type(q, float))
+        M[..., 0, 0] = M[..., 1, 1] = par.mass
+        M[..., 2, 2] = par.inertia
+        M[..., 0, 2] = M[..., 2, 0] = -(self._md * s + self._me * c)
+        M[..., 1, 2] = M[..., 2, 1] = self._md * c - self._me * s
+        return M
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
         """∂M/∂q: only the θ column is non-zero."""
-        c, s = np.cos(q[2]), np.sin(q[2])
-        dm13 = -(self._md * c - self._me * s)
-        dm23 = -(self._md * s + self._me * c)
-        dM = np.zeros((3, 3, 3))
-        dM[0, 2, 2] = dM[2, 0, 2] = dm13
-        dM[1, 2, 2] = dM[2, 1, 2] = dm23
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        dM = np.zeros(theta.shape + (3, 3, 3))
+        dM[..., 0, 2, 2] = dM[..., 2, 0, 2] = -(self._md * c - self._me * s)
+        dM[..., 1, 2, 2] = dM[..., 2, 1, 2] = -(self._md * s + self._me * c)
         return dM
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
         if self._constant_mass:
-            return np.zeros(3)
+            return np.zeros(qdot.shape)
         return super()._velocity_quadratic(q, qdot)
 
     def reduce(self, q: Array, p_t: Array) -> ReducedState:
@@ -118,25 +117,38 @@ class DifferentialDriveModel(RollingModel):
         it against the generic construction of the base class.
         """
         par = self.parameters
-        c, s = math.cos(q[2]), math.sin(q[2])
         m, md, me, inertia = par.mass, self._md, self._me, par.inertia
-        det = m * inertia - me * me
-        v = (inertia * p_t[0] + me * p_t[1]) / det
-        w = (me * p_t[0] + m * p_t[1]) / det
-        m13, m23 = -(md * s + me * c), md * c - me * s
         b, R = par.half_track, par.wheel_radius
-        zero = np.zeros(3)
+        S = self.velocity_basis(q)
+        c, s = S[..., 0, 0], S[..., 1, 0]
+        det = m * inertia - me * me
+        v = (inertia * p_t[..., 0] + me * p_t[..., 1]) / det
+        w = (me * p_t[..., 0] + m * p_t[..., 1]) / det
+        batch = c.shape
+        M_t = np.empty(batch + (2, 2))
+        M_t[..., 0, 0], M_t[..., 0, 1], M_t[..., 1, 0], M_t[..., 1, 1] = m, -me, -me, inertia
+        F_t = np.empty(batch + (2, 2))
+        F_t[..., 0, 0] = F_t[..., 0, 1] = 1.0 / R
+        F_t[..., 1, 0] = b / R
+        F_t[..., 1, 1] = -b / R
+        nu = np.stack([v, w], axis=-1)
+        Y = np.zeros(batch + (2, 2))
+        Y[..., 0, 1] = md * w
+        Y[..., 1, 0] = -md * w
+        m13, m23 = -(md * s + me * c), md * c - me * s
+        M = self.mass_matrix(q)
+        zero = np.zeros(q.shape)
         return ReducedState(
             q=q,
             p_t=p_t,
-            S=np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]]),
-            M=np.array([[m, 0.0, m13], [0.0, m, m23], [m13, m23, inertia]]),
-            M_t=np.array([[m, -me], [-me, inertia]]),
-            F_t=np.array([[1.0 / R, 1.0 / R], [b / R, -b / R]]),
-            nu=np.array([v, w]),
-            qdot=np.array([c * v, s * v, w]),
-            p=np.array([v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia]),
-            Y=np.array([[0.0, md * w], [-md * w, 0.0]]),
+            S=S,
+            M=M,
+            M_t=M_t,
+            F_t=F_t,
+            nu=nu,
+            qdot=np.stack([c * v, s * v, w], axis=-1),
+            p=np.stack([v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia], axis=-1),
+            Y=Y,
             dH_dq=zero,
             dV_dq=zero.copy(),
         )
@@ -144,9 +156,14 @@ class DifferentialDriveModel(RollingModel):
     def input_matrix(self, q: Array) -> Array:
         """F(θ) = (1/R_w) [[cos θ, cos θ], [sin θ, sin θ], [b, -b]]."""
         par = self.parameters
-        c, s = np.cos(q[2]), np.sin(q[2])
-        b = par.half_track
-        return np.array([[c, c], [s, s], [b, -b]]) / par.wheel_radius
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        F = np.empty(theta.shape + (3, 2), dtype=np.result_type(q, float))
+        F[..., 0, 0] = F[..., 0, 1] = c / par.wheel_radius
+        F[..., 1, 0] = F[..., 1, 1] = s / par.wheel_radius
+        F[..., 2, 0] = par.half_track / par.wheel_radius
+        F[..., 2, 1] = -par.half_track / par.wheel_radius
+        return F
 
     def describe(self) -> str:
         """Short description for summaries."""

@@ -51,15 +51,14 @@ class KnifeEdgeModel(RollingModel):
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
         """Constant inertia: zero."""
-        return np.zeros((3, 3, 3))
+        return np.zeros(q.shape[:-1] + (3, 3, 3))
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
-        return np.zeros(3)
+        return np.zeros(qdot.shape)
 
     def input_matrix(self, q: Array) -> Array:
-        """F(θ) = [[cos θ, 0], [sin θ, 0], [0, 1]]."""
-        c, s = np.cos(q[2]), np.sin(q[2])
-        return np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]])
+        """F(θ) = [[cos θ, 0], [sin θ, 0], [0, 1]]: the same matrix as S(θ)."""
+        return self.velocity_basis(q)
 
     def describe(self) -> str:
         """Short description for summaries."""

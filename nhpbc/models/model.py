@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import null_space
 
-from ..linalg import solve
+from ..linalg import mtv, mv, solve, solve_columns, transpose
 
 Array = npt.NDArray[np.float64]
 
@@ -48,42 +48,44 @@ def complex_step_jacobian(fun: Callable[[npt.NDArray], npt.NDArray], x: Array) -
     """Derivative of an array-valued function by the complex-step method.
 
     Args:
-        fun: function of a real vector that also accepts complex input and is
+        fun: function of ``x`` [..., d] that also accepts complex input and is
             built from analytic operations (no ``abs``, ``real`` or branches
-            on the value).
-        x: point [d].
+            on the value), with the batch axes of ``x`` leading its output.
+        x: point [..., d].
 
     Returns:
         Array of shape ``fun(x).shape + (d,)``: the last axis indexes ``x``.
     """
     x = np.asarray(x, dtype=float)
     columns = []
-    for i in range(x.size):
+    for i in range(x.shape[-1]):
         xc = x.astype(complex)
-        xc[i] += 1j * COMPLEX_STEP
+        xc[..., i] += 1j * COMPLEX_STEP
         columns.append(np.imag(fun(xc)) / COMPLEX_STEP)
     return np.stack(columns, axis=-1)
 
 
 class ReducedState(NamedTuple):
-    """Every quantity of the reduced model at one state ``(q, p_t)``.
+    """Every quantity of the reduced model at a state ``(q, p_t)``, over a batch.
 
     Computed once per state by :meth:`ConstrainedModel.reduce` and shared by
-    the plant and the controllers, so no term is evaluated twice.
+    the plant and the controllers, so no term is evaluated twice. Every
+    field has the batch axes of ``q`` in front (none for one agent, [N] for
+    a group); the shapes below are per member.
     """
 
-    q: Array  #: configuration [n]
-    p_t: Array  #: reduced momenta p̃ = S^T p [n - k]
-    S: Array  #: velocity basis [n, n - k]
-    M: Array  #: inertia [n, n]
-    M_t: Array  #: reduced inertia M̃ = S^T M S [n - k, n - k]
-    F_t: Array  #: reduced input matrix F̃ = S^T F [n - k, m]
-    nu: Array  #: reduced velocities ν = M̃^{-1} p̃ = ∂H̃/∂p̃ [n - k]
-    qdot: Array  #: q̇ = S ν [n]
-    p: Array  #: full momenta p = M q̇ [n]
-    Y: Array  #: gyroscopic matrix from the Lie brackets, skew [n - k, n - k]
-    dH_dq: Array  #: ∂H̃/∂q at fixed p̃, kinetic term included [n]
-    dV_dq: Array  #: ∂V/∂q [n]
+    q: Array  #: configuration [..., n]
+    p_t: Array  #: reduced momenta p̃ = S^T p [..., n - k]
+    S: Array  #: velocity basis [..., n, n - k]
+    M: Array  #: inertia [..., n, n]
+    M_t: Array  #: reduced inertia M̃ = S^T M S [..., n - k, n - k]
+    F_t: Array  #: reduced input matrix F̃ = S^T F [..., n - k, m]
+    nu: Array  #: reduced velocities ν = M̃^{-1} p̃ = ∂H̃/∂p̃ [..., n - k]
+    qdot: Array  #: q̇ = S ν [..., n]
+    p: Array  #: full momenta p = M q̇ [..., n]
+    Y: Array  #: gyroscopic matrix from the Lie brackets, skew [..., n - k, n - k]
+    dH_dq: Array  #: ∂H̃/∂q at fixed p̃, kinetic term included [..., n]
+    dV_dq: Array  #: ∂V/∂q [..., n]
 
 
 class ConstrainedModel(ABC):
@@ -112,52 +114,58 @@ class ConstrainedModel(ABC):
     _reference_basis: Array | None = None
 
     # -- declared pieces -------------------------------------------------
+    #
+    # Every method takes q [..., n] with any leading batch axes and returns
+    # its result with the same leading axes (a constant may omit them: it
+    # broadcasts). A model's parameters may carry the batch axis too (see
+    # nhpbc.batching.stack).
 
     @abstractmethod
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """Inertia matrix M(q) [n, n], symmetric positive definite."""
+        """Inertia matrix M(q) [..., n, n], symmetric positive definite."""
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
-        """∂M/∂q as an array [n, n, n]; the last axis indexes q."""
+        """∂M/∂q as an array [..., n, n, n]; the last axis indexes q."""
         return complex_step_jacobian(self.mass_matrix, q)
 
-    def potential(self, q: Array) -> float:
-        """Potential energy V(q) [J]; zero unless overridden."""
-        return 0.0
+    def potential(self, q: Array) -> Array:
+        """Potential energy V(q) [...] [J]; zero unless overridden."""
+        return np.zeros(q.shape[:-1])
 
     def potential_gradient(self, q: Array) -> Array:
-        """∂V/∂q [n]; zero unless overridden."""
-        return np.zeros(self.n)
+        """∂V/∂q [..., n]; zero unless overridden."""
+        return np.zeros(q.shape)
 
     @abstractmethod
     def input_matrix(self, q: Array) -> Array:
-        """Input matrix F(q) [n, m]."""
+        """Input matrix F(q) [..., n, m]."""
 
     def constraint_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """Constraint matrix A(q) [n, k]: the constraints are A^T q̇ = 0."""
+        """Constraint matrix A(q) [..., n, k]: the constraints are A^T q̇ = 0."""
         if self.k == 0:
-            return np.zeros((self.n, 0))
+            return np.zeros(q.shape + (0,))
         raise NotImplementedError(f"{type(self).__name__} declares neither A(q) nor S(q)")
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
-        """Velocity basis S(q) [n, n - k] with A^T S = 0.
+        """Velocity basis S(q) [..., n, n - k] with A^T S = 0.
 
         The default derives S from A by projecting a fixed basis ``N0`` of
         the kernel of ``A(q_ref)^T`` onto the kernel of ``A(q)^T``:
         ``S = (I - A (A^T A)^{-1} A^T) N0``. It is smooth and has full rank
         near ``q_ref``; models with a global basis should override it.
         """
-        A = self.constraint_matrix(q)
         if self._reference_basis is None:
             A0 = np.asarray(self.constraint_matrix(np.zeros(self.n)), dtype=float)
             self._reference_basis = null_space(A0.T) if self.k else np.eye(self.n)
         N0 = self._reference_basis
         if self.k == 0:
-            return N0 + 0.0 * q[0]
-        return N0 - A @ np.linalg.solve(A.T @ A, A.T @ N0)
+            return N0 + 0.0 * q[..., :1, None]
+        A = self.constraint_matrix(q)
+        A_T = transpose(A)
+        return N0 - A @ solve_columns(A_T @ A, A_T @ N0)
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
-        """∂S/∂q as an array [n, n - k, n]; the last axis indexes q."""
+        """∂S/∂q as an array [..., n, n - k, n]; the last axis indexes q."""
         return complex_step_jacobian(self.velocity_basis, q)
 
     def integrate(self, q: Array, dq: Array) -> Array:
@@ -170,28 +178,27 @@ class ConstrainedModel(ABC):
         """Evaluate the reduced model at ``(q, p_t)`` (docs/theory.md §1).
 
         Args:
-            q: configuration [n].
-            p_t: reduced momenta p̃ [n - k].
+            q: configuration [..., n].
+            p_t: reduced momenta p̃ [..., n - k].
         """
         S = self.velocity_basis(q)
         M = self.mass_matrix(q)
-        dS = self.velocity_basis_jacobian(q)  # (n, n - k, n)
+        dS = self.velocity_basis_jacobian(q)  # [..., n, n - k, n]
         MS = M @ S
-        M_t = S.T @ MS
+        M_t = transpose(S) @ MS
         nu = solve(M_t, p_t)
-        qdot = S @ nu
-        p = MS @ nu
-        n, r = S.shape
+        qdot = mv(S, nu)
+        p = mv(MS, nu)
         # P[j, l] = sum_a p_a dS[a, j, l] = p^T ∂S_j/∂q_l.
-        P = (p @ dS.reshape(n, r * n)).reshape(r, n)
+        P = np.einsum("...a,...ajl->...jl", p, dS)
         # G[j, i] = p^T (∂S_j/∂q) S_i, so p^T [S_i, S_j] = G[j, i] - G[i, j]
         # and Y_ij = -p^T [S_i, S_j] = G[i, j] - G[j, i].
         G = P @ S
-        Y = G - G.T
+        Y = G - transpose(G)
         # ∂/∂q_l of ½ p̃^T M̃^{-1} p̃ at fixed p̃ is -½ ν^T (∂M̃/∂q_l) ν with
         # ∂M̃/∂q_l = dS_l^T M S + S^T dM_l S + S^T M dS_l, which gives
         # -(ν^T P[:, l] + ½ q̇^T dM_l q̇).
-        kinetic_gradient = -(nu @ P) - 0.5 * self._velocity_quadratic(q, qdot)
+        kinetic_gradient = -mtv(P, nu) - 0.5 * self._velocity_quadratic(q, qdot)
         dV_dq = self.potential_gradient(q)
         return ReducedState(
             q=q,
@@ -199,7 +206,7 @@ class ConstrainedModel(ABC):
             S=S,
             M=M,
             M_t=M_t,
-            F_t=S.T @ self.input_matrix(q),
+            F_t=transpose(S) @ self.input_matrix(q),
             nu=nu,
             qdot=qdot,
             p=p,
@@ -209,37 +216,37 @@ class ConstrainedModel(ABC):
         )
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
-        """Vector with entries q̇^T (∂M/∂q_l) q̇ [n]; override when M is constant."""
+        """Vector with entries q̇^T (∂M/∂q_l) q̇ [..., n]; override when M is constant."""
         dM = self.mass_matrix_jacobian(q)
-        return np.einsum("a,abl,b->l", qdot, dM, qdot)
+        return np.einsum("...a,...abl,...b->...l", qdot, dM, qdot)
 
     def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
         """Right-hand side of paper eq. ham_imp_constr_eom.
 
         Args:
             state: the reduced model at the current state.
-            tau: input [m].
+            tau: input [..., m].
 
         Returns:
             ``(qdot, p_t_dot)``.
         """
-        p_t_dot = -state.S.T @ state.dH_dq + state.Y @ state.nu + state.F_t @ tau
+        p_t_dot = -mtv(state.S, state.dH_dq) + mv(state.Y, state.nu) + mv(state.F_t, tau)
         return state.qdot, p_t_dot
 
     def reduced_momentum(self, q: Array, nu: Array) -> Array:
-        """p̃ = S^T M S ν for reduced velocities ν [n - k] (docs/theory.md §1)."""
+        """p̃ = S^T M S ν for reduced velocities ν [..., n - k] (docs/theory.md §1)."""
         S = self.velocity_basis(q)
-        return S.T @ self.mass_matrix(q) @ S @ np.asarray(nu, dtype=float)
+        return mv(transpose(S) @ self.mass_matrix(q) @ S, np.asarray(nu, dtype=float))
 
-    def hamiltonian(self, q: Array, p_t: Array) -> float:
-        """H̃(q, p̃) = ½ p̃^T M̃^{-1} p̃ + V(q) [J]."""
+    def hamiltonian(self, q: Array, p_t: Array) -> Array:
+        """H̃(q, p̃) = ½ p̃^T M̃^{-1} p̃ + V(q) [...] [J]."""
         S = self.velocity_basis(q)
-        M_t = S.T @ self.mass_matrix(q) @ S
-        return float(0.5 * p_t @ np.linalg.solve(M_t, p_t) + self.potential(q))
+        M_t = transpose(S) @ self.mass_matrix(q) @ S
+        return np.sum(0.5 * p_t * solve(M_t, p_t), axis=-1) + self.potential(q)
 
     def output(self, state: ReducedState) -> Array:
-        """Passive output ỹ = F̃^T ∂H̃/∂p̃ [m]: dH̃/dt = ỹ^T τ."""
-        return state.F_t.T @ state.nu
+        """Passive output ỹ = F̃^T ∂H̃/∂p̃ [..., m]: dH̃/dt = ỹ^T τ."""
+        return mtv(state.F_t, state.nu)
 
     def transformation(self, q: Array) -> Array:
         """T(q) = [S^T; A^T M^{-1}], shape [n, n] (paper eq. transformation_matrix)."""
@@ -258,8 +265,8 @@ class ConstrainedModel(ABC):
         return np.hstack([left, right])
 
     def constraint_residual(self, q: Array, qdot: Array) -> Array:
-        """A^T(q) q̇ [k]: zero on the constraint manifold."""
-        return self.constraint_matrix(q).T @ qdot
+        """A^T(q) q̇ [..., k]: zero on the constraint manifold."""
+        return mtv(self.constraint_matrix(q), qdot)
 
     def describe(self) -> str:
         """One-line description used in summaries."""

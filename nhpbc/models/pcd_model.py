@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import NotInPcdClass
+from ..linalg import solve_columns, transpose
 from .model import Array, ConstrainedModel, complex_step_jacobian
 
 #: Signatures of models that passed :meth:`PcdModel.check_pcd_class`.
@@ -45,19 +46,19 @@ class PcdModel(ConstrainedModel):
         return self.n - self.n_r
 
     def split(self, q: Array) -> tuple[Array, Array]:
-        """``(s, r)`` parts of ``q``."""
-        return q[: self.n_s], q[self.n_s :]
+        """``(s, r)`` parts of ``q`` [..., n]."""
+        return q[..., : self.n_s], q[..., self.n_s :]
 
     @abstractmethod
     def constraint_matrix_s(self, r: npt.NDArray) -> npt.NDArray:
-        """A_s(r) [n - p, k], of full column rank k."""
+        """A_s(r) [..., n - p, k], of full column rank k."""
 
     def constraint_matrix_s_jacobian(self, r: Array) -> Array:
-        """∂A_s/∂r [n - p, k, p]; the last axis indexes r."""
+        """∂A_s/∂r [..., n - p, k, p]; the last axis indexes r."""
         return complex_step_jacobian(self.constraint_matrix_s, r)
 
     def unconstrained_basis_s(self, r: npt.NDArray) -> npt.NDArray:
-        """D_s(r) [n - p, n - p - k] with D_s^T A_s = 0 (paper eq. distribution_ds).
+        """D_s(r) [..., n - p, n - p - k] with D_s^T A_s = 0 (paper eq. distribution_ds).
 
         The default, for one free direction (n - p - k = 1), is the generalized
         cross product of the columns of A_s: entry i is det([A_s, e_i]). It is
@@ -65,45 +66,48 @@ class PcdModel(ConstrainedModel):
         directions the projection construction of the base class is used.
         """
         A_s = self.constraint_matrix_s(r)
-        n_s, k = A_s.shape
+        n_s, k = A_s.shape[-2:]
         if n_s - k == 1:
             columns = []
             for i in range(n_s):
-                e_i = np.zeros((n_s, 1), dtype=A_s.dtype)
-                e_i[i, 0] = 1.0
-                columns.append(np.linalg.det(np.hstack([A_s, e_i])))
-            return np.stack(columns).reshape(n_s, 1)
+                e_i = np.zeros(A_s.shape[:-1] + (1,), dtype=A_s.dtype)
+                e_i[..., i, 0] = 1.0
+                columns.append(np.linalg.det(np.concatenate([A_s, e_i], axis=-1)))
+            return np.stack(columns, axis=-1)[..., None]
         A0 = np.asarray(self.constraint_matrix_s(np.zeros(self.n_r)), dtype=float)
         from scipy.linalg import null_space
 
         N0 = null_space(A0.T)
-        return N0 - A_s @ np.linalg.solve(A_s.T @ A_s, A_s.T @ N0)
+        A_s_T = transpose(A_s)
+        return N0 - A_s @ solve_columns(A_s_T @ A_s, A_s_T @ N0)
 
     def unconstrained_basis_s_jacobian(self, r: Array) -> Array:
-        """∂D_s/∂r [n - p, n - p - k, p]."""
+        """∂D_s/∂r [..., n - p, n - p - k, p]."""
         return complex_step_jacobian(self.unconstrained_basis_s, r)
 
     # -- the full-configuration pieces, assembled from the blocks --------
 
     def constraint_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """A(q) = [A_s(r); 0]."""
-        A_s = self.constraint_matrix_s(q[self.n_s :])
-        return np.vstack([A_s, np.zeros((self.n_r, self.k), dtype=A_s.dtype)])
+        A_s = self.constraint_matrix_s(q[..., self.n_s :])
+        zeros = np.zeros(A_s.shape[:-2] + (self.n_r, self.k), dtype=A_s.dtype)
+        return np.concatenate([A_s, zeros], axis=-2)
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
         """S(q) = blockdiag(D_s(r), I_p)."""
-        D_s = self.unconstrained_basis_s(q[self.n_s :])
+        D_s = self.unconstrained_basis_s(q[..., self.n_s :])
         n_free = self.n_s - self.k
-        S = np.zeros((self.n, n_free + self.n_r), dtype=D_s.dtype)
-        S[: self.n_s, :n_free] = D_s
-        S[self.n_s :, n_free:] = np.eye(self.n_r)
+        S = np.zeros(D_s.shape[:-2] + (self.n, n_free + self.n_r), dtype=D_s.dtype)
+        S[..., : self.n_s, :n_free] = D_s
+        S[..., self.n_s :, n_free:] = np.eye(self.n_r)
         return S
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
         """∂S/∂q: only the D_s block varies, and only with r."""
         n_free = self.n_s - self.k
-        dS = np.zeros((self.n, n_free + self.n_r, self.n))
-        dS[: self.n_s, :n_free, self.n_s :] = self.unconstrained_basis_s_jacobian(q[self.n_s :])
+        dD = self.unconstrained_basis_s_jacobian(q[..., self.n_s :])
+        dS = np.zeros(dD.shape[:-3] + (self.n, n_free + self.n_r, self.n))
+        dS[..., : self.n_s, :n_free, self.n_s :] = dD
         return dS
 
     # -- class check -------------------------------------------------------

@@ -29,6 +29,9 @@ class PinocchioModel(ConstrainedModel):
         robot: the loaded description (model and geometry).
     """
 
+    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
+    batchable = False
+
     k = 0
 
     def __init__(

@@ -32,10 +32,10 @@ class PointMassModel(ConstrainedModel):
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
         """Constant inertia."""
-        return np.zeros((self.n, self.n, self.n))
+        return np.zeros(q.shape[:-1] + (self.n, self.n, self.n))
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
-        return np.zeros(self.n)
+        return np.zeros(qdot.shape)
 
     def input_matrix(self, q: Array) -> Array:
         """F = I."""
@@ -43,7 +43,7 @@ class PointMassModel(ConstrainedModel):
 
     def constraint_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """No constraints."""
-        return np.zeros((self.n, 0))
+        return np.zeros(q.shape + (0,))
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
         """S = I."""
@@ -51,7 +51,7 @@ class PointMassModel(ConstrainedModel):
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
         """∂S/∂q = 0."""
-        return np.zeros((self.n, self.n, self.n))
+        return np.zeros(q.shape[:-1] + (self.n, self.n, self.n))
 
     def describe(self) -> str:
         """Short description."""

@@ -24,29 +24,38 @@ class RollingModel(PcdModel):
     coordinate_names = ("x", "y", "theta")
 
     def constraint_matrix_s(self, r: npt.NDArray) -> npt.NDArray:
-        """A_s(θ) = (sin θ, -cos θ)^T."""
-        return np.array([[np.sin(r[0])], [-np.cos(r[0])]])
+        """A_s(θ) = (sin θ, -cos θ)^T [..., 2, 1]."""
+        theta = r[..., 0]
+        return np.stack([np.sin(theta), -np.cos(theta)], axis=-1)[..., None]
 
     def constraint_matrix_s_jacobian(self, r: Array) -> Array:
-        """∂A_s/∂θ = (cos θ, sin θ)^T."""
-        return np.array([[[np.cos(r[0])]], [[np.sin(r[0])]]])
+        """∂A_s/∂θ = (cos θ, sin θ)^T [..., 2, 1, 1]."""
+        theta = r[..., 0]
+        return np.stack([np.cos(theta), np.sin(theta)], axis=-1)[..., None, None]
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
         """S(θ) = [[cos θ, 0], [sin θ, 0], [0, 1]] (closed form of blockdiag(D_s, 1))."""
-        c, s = np.cos(q[2]), np.sin(q[2])
-        return np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]], dtype=np.result_type(q, float))
+        theta = q[..., 2]
+        S = np.zeros(theta.shape + (3, 2), dtype=np.result_type(q, float))
+        S[..., 0, 0] = np.cos(theta)
+        S[..., 1, 0] = np.sin(theta)
+        S[..., 2, 1] = 1.0
+        return S
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
         """∂S/∂q: only ∂S_1/∂θ = (-sin θ, cos θ, 0) is non-zero."""
-        dS = np.zeros((3, 2, 3))
-        dS[0, 0, 2] = -np.sin(q[2])
-        dS[1, 0, 2] = np.cos(q[2])
+        theta = q[..., 2]
+        dS = np.zeros(theta.shape + (3, 2, 3))
+        dS[..., 0, 0, 2] = -np.sin(theta)
+        dS[..., 1, 0, 2] = np.cos(theta)
         return dS
 
     def unconstrained_basis_s(self, r: npt.NDArray) -> npt.NDArray:
-        """D_s(θ) = (cos θ, sin θ)^T: the heading."""
-        return np.array([[np.cos(r[0])], [np.sin(r[0])]])
+        """D_s(θ) = (cos θ, sin θ)^T: the heading [..., 2, 1]."""
+        theta = r[..., 0]
+        return np.stack([np.cos(theta), np.sin(theta)], axis=-1)[..., None]
 
     def unconstrained_basis_s_jacobian(self, r: Array) -> Array:
-        """∂D_s/∂θ = (-sin θ, cos θ)^T."""
-        return np.array([[[-np.sin(r[0])]], [[np.cos(r[0])]]])
+        """∂D_s/∂θ = (-sin θ, cos θ)^T [..., 2, 1, 1]."""
+        theta = r[..., 0]
+        return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)[..., None, None]

@@ -31,10 +31,12 @@ import pinocchio as pin
 
 from ..exceptions import ConfigurationError, NotFound, NotInPcdClass
 from ..expressions import ExpressionMatrix, parse_matrix
+from ..linalg import mtv, mv, transpose
 from ..robots.loading import load_robot
 from .differential_drive import DifferentialDriveParameters
 from .model import Array
 from .pcd_model import PcdModel
+from .rolling import RollingModel
 
 #: Built-in constraint kinds: the rolling constraint ẋ sin θ - ẏ cos θ = 0.
 CONSTRAINT_KINDS: dict[str, list[list[str | float]]] = {
@@ -223,80 +225,99 @@ class UrdfWheeledModel(PcdModel):
 
     @staticmethod
     def _rotation(theta: npt.NDArray) -> npt.NDArray:
+        """T(θ) = blockdiag(R(θ), 1) [..., 3, 3] and its derivative ∂T/∂θ."""
         c, s = np.cos(theta), np.sin(theta)
-        zero = 0.0 * c
-        return np.array([[c, -s, zero], [s, c, zero], [zero, zero, 1.0 + zero]])
+        T = np.zeros(np.shape(theta) + (3, 3), dtype=np.result_type(theta, float))
+        T[..., 0, 0] = T[..., 1, 1] = c
+        T[..., 0, 1] = -s
+        T[..., 1, 0] = s
+        T[..., 2, 2] = 1.0
+        return T
+
+    @staticmethod
+    def _rotation_derivative(theta: npt.NDArray) -> npt.NDArray:
+        c, s = np.cos(theta), np.sin(theta)
+        dT = np.zeros(np.shape(theta) + (3, 3), dtype=np.result_type(theta, float))
+        dT[..., 0, 0] = dT[..., 1, 1] = -s
+        dT[..., 0, 1] = -c
+        dT[..., 1, 0] = c
+        return dT
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """M(θ) = T(θ) M_b T(θ)ᵀ with T = blockdiag(R(θ), 1)."""
-        T = self._rotation(q[2])
-        return T @ self._M_body @ T.T
+        T = self._rotation(q[..., 2])
+        return T @ self._M_body @ transpose(T)
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
         """∂M/∂θ = T' M_b Tᵀ + T M_b T'ᵀ; zero for x and y."""
-        c, s = np.cos(q[2]), np.sin(q[2])
-        T = self._rotation(q[2])
-        dT = np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
-        dM = np.zeros((3, 3, 3))
-        dM[:, :, 2] = dT @ self._M_body @ T.T + T @ self._M_body @ dT.T
+        T = self._rotation(q[..., 2])
+        dT = self._rotation_derivative(q[..., 2])
+        dM = np.zeros(q.shape[:-1] + (3, 3, 3))
+        dM[..., 2] = dT @ self._M_body @ transpose(T) + T @ self._M_body @ transpose(dT)
         return dM
 
     def input_matrix(self, q: Array) -> Array:
         """Wheel torques (differential) or blade force and torque (force_torque)."""
-        c, s = np.cos(q[2]), np.sin(q[2])
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        F = np.zeros(theta.shape + (3, 2))
         if self.actuation == "differential":
             b, R = self.body.half_track, self.body.wheel_radius
-            return np.array([[c, c], [s, s], [b, -b]]) / R
-        return np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]])
+            F[..., 0, 0] = F[..., 0, 1] = c / R
+            F[..., 1, 0] = F[..., 1, 1] = s / R
+            F[..., 2, 0] = b / R
+            F[..., 2, 1] = -b / R
+            return F
+        F[..., 0, 0] = c
+        F[..., 1, 0] = s
+        F[..., 2, 1] = 1.0
+        return F
 
     # -- the declared constraint ---------------------------------------------
 
     def constraint_matrix_s(self, r: npt.NDArray) -> npt.NDArray:
-        """A_s(θ) evaluated from the parsed expressions (closed form for a built-in kind)."""
+        """A_s(θ) [..., 2, 1] from the parsed expressions (closed form for a built-in kind)."""
         if self._rolling:
-            return np.array([[np.sin(r[0])], [-np.cos(r[0])]])
-        return self.A_s.evaluate({self._r_name: r[0]})
+            return RollingModel.constraint_matrix_s(self, r)  # type: ignore[arg-type]
+        values = self.A_s.evaluate({self._r_name: r[..., 0]})  # [2, 1, ...]
+        return np.moveaxis(np.asarray(values), (0, 1), (-2, -1))
 
     def constraint_matrix_s_jacobian(self, r: Array) -> Array:
-        """∂A_s/∂θ from the symbolic derivative of the expressions."""
+        """∂A_s/∂θ [..., 2, 1, 1] from the symbolic derivative of the expressions."""
         if self._rolling:
-            return np.array([[[np.cos(r[0])]], [[np.sin(r[0])]]])
-        return self.A_s.evaluate_jacobian({self._r_name: r[0]}, [self._r_name])
+            return RollingModel.constraint_matrix_s_jacobian(self, r)  # type: ignore[arg-type]
+        values = self.A_s.evaluate_jacobian({self._r_name: r[..., 0]}, [self._r_name])
+        return np.moveaxis(np.asarray(values), (0, 1, 2), (-3, -2, -1))
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
         """S(θ) = blockdiag(D_s, 1); closed form for a built-in kind (the heading)."""
         if not self._rolling:
             return super().velocity_basis(q)
-        c, s = np.cos(q[2]), np.sin(q[2])
-        return np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]], dtype=np.result_type(q, float))
+        return RollingModel.velocity_basis(self, q)  # type: ignore[arg-type]
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
         """∂S/∂q; closed form for a built-in kind: only ∂S_1/∂θ ≠ 0."""
         if not self._rolling:
             return super().velocity_basis_jacobian(q)
-        dS = np.zeros((3, 2, 3))
-        dS[0, 0, 2] = -np.sin(q[2])
-        dS[1, 0, 2] = np.cos(q[2])
-        return dS
+        return RollingModel.velocity_basis_jacobian(self, q)  # type: ignore[arg-type]
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
         """q̇ᵀ (∂M/∂q_l) q̇: only l = θ, 2 q̇ᵀ T' M_b Tᵀ q̇."""
-        c, s = np.cos(q[2]), np.sin(q[2])
-        T = self._rotation(q[2])
-        dT = np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
-        out = np.zeros(3)
-        out[2] = 2.0 * float((qdot @ dT) @ self._M_body @ (T.T @ qdot))
+        T = self._rotation(q[..., 2])
+        dT = self._rotation_derivative(q[..., 2])
+        out = np.zeros(qdot.shape)
+        out[..., 2] = 2.0 * np.sum(mtv(dT, qdot) * mv(self._M_body, mtv(T, qdot)), axis=-1)
         return out
 
     def unconstrained_basis_s(self, r: npt.NDArray) -> npt.NDArray:
         """D_s = (-a₂, a₁): the generalized cross product of the base class, in closed form."""
         A = self.constraint_matrix_s(r)
-        return np.array([[-A[1, 0]], [A[0, 0]]])
+        return np.stack([-A[..., 1, 0], A[..., 0, 0]], axis=-1)[..., None]
 
     def unconstrained_basis_s_jacobian(self, r: Array) -> Array:
         """∂D_s/∂θ with D_s = (-a₂, a₁) the cross product of A_s = (a₁, a₂)."""
-        dA = self.constraint_matrix_s_jacobian(r)  # [2, 1, 1]
-        return np.array([[[-dA[1, 0, 0]]], [[dA[0, 0, 0]]]])
+        dA = self.constraint_matrix_s_jacobian(r)  # [..., 2, 1, 1]
+        return np.stack([-dA[..., 1, 0, 0], dA[..., 0, 0, 0]], axis=-1)[..., None, None]
 
     def describe(self) -> str:
         """Short description."""

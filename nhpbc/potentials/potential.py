@@ -1,10 +1,12 @@
 """Base class of desired potentials V_d(q).
 
 A potential returns its value and its gradient with respect to the whole
-configuration ``q`` [n]; controllers sum potentials and always use the full
-gradient ∂V_d/∂q in the control law (docs/theory.md §4). Potentials that shape the
-constrained coordinates also give their Hessian, which the steering
-potential of the proposed method needs for its own gradient.
+configuration ``q`` [..., n] (any leading batch axes: none for one agent,
+[N] for a group, see :mod:`nhpbc.batching`); controllers sum potentials and
+always use the full gradient ∂V_d/∂q in the control law (docs/theory.md §4).
+Potentials that shape the constrained coordinates also give their Hessian,
+which the steering potential of the proposed method needs for its own
+gradient.
 """
 
 from __future__ import annotations
@@ -22,15 +24,15 @@ class Potential(ABC):
     """A scalar function V(q) with gradient (and optionally Hessian)."""
 
     @abstractmethod
-    def compute_value(self, q: Array) -> float:
-        """V(q) [J]."""
+    def compute_value(self, q: Array) -> Array:
+        """V(q) [...] [J]."""
 
     @abstractmethod
     def compute_gradient(self, q: Array) -> Array:
-        """∂V/∂q [n]."""
+        """∂V/∂q [..., n]."""
 
     def compute_hessian(self, q: Array) -> Array:
-        """∂²V/∂q² [n, n]; only potentials that feed a steering term need it."""
+        """∂²V/∂q² [..., n, n]; only potentials that feed a steering term need it."""
         raise NotImplementedError(f"{type(self).__name__} has no Hessian")
 
 
@@ -41,9 +43,12 @@ class SumPotential(Potential):
         """Args: terms: the potentials to add."""
         self.terms = tuple(terms)
 
-    def compute_value(self, q: Array) -> float:
+    def compute_value(self, q: Array) -> Array:
         """Σ V_i(q)."""
-        return float(sum(term.compute_value(q) for term in self.terms))
+        value = self.terms[0].compute_value(q)
+        for term in self.terms[1:]:
+            value = value + term.compute_value(q)
+        return value
 
     def compute_gradient(self, q: Array) -> Array:
         """Σ ∂V_i/∂q."""
@@ -67,14 +72,14 @@ class ZeroPotential(Potential):
         """Args: n: size of q."""
         self.n = n
 
-    def compute_value(self, q: Array) -> float:
-        """0."""
-        return 0.0
+    def compute_value(self, q: Array) -> Array:
+        """0 [...]."""
+        return np.zeros(q.shape[:-1])
 
     def compute_gradient(self, q: Array) -> Array:
-        """Zeros [n]."""
-        return np.zeros(self.n)
+        """Zeros [..., n]."""
+        return np.zeros(q.shape)
 
     def compute_hessian(self, q: Array) -> Array:
-        """Zeros [n, n]."""
-        return np.zeros((self.n, self.n))
+        """Zeros [..., n, n]."""
+        return np.zeros(q.shape + (self.n,))

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from ..linalg import mv, quadratic
 from .potential import Array, Potential
 
 
@@ -23,8 +24,8 @@ class QuadraticPotential(Potential):
         """Build the potential.
 
         Args:
-            weight: Q [d, d], symmetric.
-            target: q* [d].
+            weight: Q [..., d, d], symmetric.
+            target: q* [..., d].
             indices: the d coordinates of q that the potential acts on.
             n: size of q.
         """
@@ -32,8 +33,8 @@ class QuadraticPotential(Potential):
         self.target = np.asarray(target, dtype=float)
         self.indices = np.asarray(indices, dtype=int)
         self.n = n
-        hessian = np.zeros((n, n))
-        hessian[np.ix_(self.indices, self.indices)] = self.weight
+        hessian = np.zeros(self.weight.shape[:-2] + (n, n))
+        hessian[..., self.indices[:, None], self.indices[None, :]] = self.weight
         self._hessian = hessian
         self._contiguous = slice(int(self.indices[0]), int(self.indices[-1]) + 1)
         if not np.array_equal(
@@ -42,23 +43,23 @@ class QuadraticPotential(Potential):
             self._contiguous = None  # type: ignore[assignment]
 
     def _error(self, q: Array) -> Array:
-        part = q[self._contiguous] if self._contiguous is not None else q[self.indices]
-        return part - self.target
+        part = q[..., self._contiguous] if self._contiguous is not None else q[..., self.indices]
+        return part - self.target  # type: ignore[no-any-return]
 
-    def compute_value(self, q: Array) -> float:
-        """½ e^T Q e with e = q_I - q*."""
-        e = self._error(q)
-        return 0.5 * float(e @ self.weight @ e)
+    def compute_value(self, q: Array) -> Array:
+        """½ e^T Q e with e = q_I - q* [...]."""
+        return 0.5 * quadratic(self.weight, self._error(q))
 
     def compute_gradient(self, q: Array) -> Array:
-        """Q e embedded in [n]."""
-        gradient = np.zeros(self.n)
+        """Q e embedded in [..., n]."""
+        force = mv(self.weight, self._error(q))
+        gradient = np.zeros(force.shape[:-1] + (self.n,))
         if self._contiguous is not None:
-            gradient[self._contiguous] = self.weight @ (q[self._contiguous] - self.target)
+            gradient[..., self._contiguous] = force
         else:
-            gradient[self.indices] = self.weight @ self._error(q)
+            gradient[..., self.indices] = force
         return gradient
 
     def compute_hessian(self, q: Array) -> Array:
-        """Q embedded in [n, n]."""
+        """Q embedded in [..., n, n] (no batch axes when Q is shared)."""
         return self._hessian

@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import ConfigurationError
+from ..linalg import mv
 from .potential import Array, Potential
 
 
@@ -220,10 +221,26 @@ class RepulsionPotential(Potential):
     an error of the caller.
     """
 
-    def __init__(self, n: int, provider: Callable[[Array], tuple[Any, ...]] | None = None) -> None:
-        """Args: n: size of the agent's q; provider: q ↦ the arguments of :meth:`set` after q."""
+    def __init__(
+        self,
+        n: int,
+        provider: Callable[[Array], tuple[Any, ...]] | None = None,
+        source: Any = None,
+        row: int | None = None,
+    ) -> None:
+        """Build it.
+
+        Args:
+            n: size of the agent's q.
+            provider: q ↦ the arguments of :meth:`set` after q.
+            source: the avoidance layer whose ``arrays`` hold every agent's
+                sensed repulsion (needed to batch agents, see :meth:`__batch__`).
+            row: this agent's row in ``source.arrays``.
+        """
         self.n = n
         self.provider = provider
+        self.source = source
+        self.row = row
         self.steering = _SteeringView(self)
         self._q: Array | None = None
         self.value = 0.0
@@ -256,6 +273,15 @@ class RepulsionPotential(Potential):
         self.gradient = np.zeros(self.n)
         self.hessian = np.zeros((self.n, self.n))
         self.steering.values = (0.0, self.gradient, self.hessian)
+
+    @classmethod
+    def __batch__(cls, members: list[RepulsionPotential]) -> RepulsionRows:
+        """The members' repulsions as one potential over their rows of the avoidance arrays."""
+        return RepulsionRows(members)
+
+    def __batch_signature__(self) -> tuple[Any, ...]:
+        """What members must share: q's size, the avoidance layer, a steering rotation or not."""
+        return (self.n, id(self.source), self.steering.rotation is None)
 
     def _check(self, q: Array) -> None:
         if self._q is None or np.array_equal(q, self._q):
@@ -302,6 +328,17 @@ class _SteeringView(Potential):
             np.zeros((parent.n, parent.n)),
         )
 
+    @classmethod
+    def __batch__(cls, members: list[_SteeringView]) -> _RowsSteeringView:
+        """The steering view of the members' batched repulsion."""
+        from ..batching import stack
+
+        return stack([member.parent for member in members]).steering  # type: ignore[no-any-return]
+
+    def __batch_signature__(self) -> tuple[Any, ...]:
+        """That of the parent repulsion."""
+        return self.parent.__batch_signature__()
+
     def compute_value(self, q: Array) -> float:
         """U_s at the sensed q [J]."""
         self.parent._check(q)
@@ -326,3 +363,66 @@ class _SteeringView(Potential):
         hessian = hessian.copy()
         hessian[:2] = self.rotation @ hessian[:2]
         return hessian
+
+
+class RepulsionRows(Potential):
+    """The sensed repulsion of a group of agents, read from the avoidance layer's arrays.
+
+    The batched form of :class:`RepulsionPotential` (``nhpbc.batching.stack``
+    of the members' potentials): value [N], gradient [N, n] and Gauss–Newton
+    Hessian [N, n, n] are the members' rows of ``source.arrays``, which the
+    avoidance layer writes for every agent at each sensing. Like the
+    per-agent potential, it holds the values sensed at the current sample.
+    """
+
+    def __init__(self, members: list[RepulsionPotential]) -> None:
+        """Args: members: the agents' potentials (one avoidance layer, one size of q)."""
+        source = members[0].source
+        if source is None or any(m.source is not source for m in members):
+            raise ValueError("batched repulsions need the avoidance layer that senses them")
+        self.source = source
+        self.n = members[0].n
+        self.rows = np.array([m.row for m in members], dtype=np.int64)
+        rotations = [m.steering.rotation for m in members]
+        self.rotation = None if rotations[0] is None else np.array(rotations)
+        self.steering = _RowsSteeringView(self)
+
+    def compute_value(self, q: Array) -> Array:
+        """U_i of every member [N] [J]."""
+        return self.source.arrays.value[self.rows]  # type: ignore[no-any-return]
+
+    def compute_gradient(self, q: Array) -> Array:
+        """∂U_i/∂q_i of every member [N, n]."""
+        return self.source.arrays.gradient[self.rows, : self.n]  # type: ignore[no-any-return]
+
+    def compute_hessian(self, q: Array) -> Array:
+        """Gauss–Newton ∂²U_i/∂q_i² of every member [N, n, n]."""
+        return self.source.arrays.hessian[self.rows, : self.n, : self.n]  # type: ignore[no-any-return]
+
+
+class _RowsSteeringView(Potential):
+    """U_s of a :class:`RepulsionRows`, planar part rotated as :class:`_SteeringView` does."""
+
+    def __init__(self, parent: RepulsionRows) -> None:
+        self.parent = parent
+
+    def compute_value(self, q: Array) -> Array:
+        """U_s of every member [N]."""
+        parent = self.parent
+        return parent.source.arrays.steering_value[parent.rows]  # type: ignore[no-any-return]
+
+    def compute_gradient(self, q: Array) -> Array:
+        """∂U_s/∂q of every member [N, n], planar part rotated."""
+        parent = self.parent
+        gradient = parent.source.arrays.steering_gradient[parent.rows, : parent.n]
+        if parent.rotation is not None:
+            gradient[:, :2] = mv(parent.rotation, gradient[:, :2])
+        return gradient  # type: ignore[no-any-return]
+
+    def compute_hessian(self, q: Array) -> Array:
+        """Gauss–Newton ∂²U_s/∂q² of every member [N, n, n], planar rows rotated."""
+        parent = self.parent
+        hessian = parent.source.arrays.steering_hessian[parent.rows, : parent.n, : parent.n]
+        if parent.rotation is not None:
+            hessian[:, :2] = parent.rotation @ hessian[:, :2]
+        return hessian  # type: ignore[no-any-return]

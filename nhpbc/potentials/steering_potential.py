@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from ..linalg import mtv, mv, quadratic
 from ..models.pcd_model import PcdModel
 from .potential import Array, Potential
 
@@ -41,27 +42,26 @@ class SteeringPotential(Potential):
         self.shaping = shaping
         self.weight = np.asarray(weight, dtype=float)
 
-    def compute_value(self, q: Array) -> float:
-        """½ v_ω^T Q_r v_ω."""
+    def compute_value(self, q: Array) -> Array:
+        """½ v_ω^T Q_r v_ω [...]."""
         n_s = self.model.n_s
-        g = self.shaping.compute_gradient(q)[:n_s]
-        v_omega = self.model.constraint_matrix_s(q[n_s:]).T @ g
-        return 0.5 * float(v_omega @ self.weight @ v_omega)
+        g = self.shaping.compute_gradient(q)[..., :n_s]
+        v_omega = mtv(self.model.constraint_matrix_s(q[..., n_s:]), g)
+        return 0.5 * quadratic(self.weight, v_omega)
 
     def compute_gradient(self, q: Array) -> Array:
         """Full gradient: s part through Hess(V_ds), r part through ∂A_s/∂r."""
         model = self.model
         n_s = model.n_s
-        r = q[n_s:]
-        g_full = self.shaping.compute_gradient(q)
-        g = g_full[:n_s]
-        A_s = model.constraint_matrix_s(r)
-        weighted = self.weight @ (A_s.T @ g)  # Q_r v_ω [k]
-        hessian = self.shaping.compute_hessian(q)  # [n, n]
+        r = q[..., n_s:]
+        g = self.shaping.compute_gradient(q)[..., :n_s]
+        A_s = model.constraint_matrix_s(r)  # [..., n_s, k]
+        weighted = mv(self.weight, mtv(A_s, g))  # Q_r v_ω [..., k]
+        hessian = self.shaping.compute_hessian(q)  # [..., n, n]
         # d/dq of g = Hess[:n_s, :]; V_dr = ½ v^T Q v with v = A_s^T g.
-        gradient = (A_s @ weighted) @ hessian[:n_s, :]
-        dA = model.constraint_matrix_s_jacobian(r)  # [n_s, k, p]
-        # Σ_a Σ_k g_a ∂A_s[a, k]/∂r_l (Q_r v_ω)_k, as two small products.
-        k, p = dA.shape[1], dA.shape[2]
-        gradient[n_s:] += weighted @ (g @ dA.reshape(n_s, k * p)).reshape(k, p)
+        gradient = mtv(hessian[..., :n_s, :], mv(A_s, weighted))
+        gradient = np.broadcast_to(gradient, g.shape[:-1] + (model.n,)).copy()
+        dA = model.constraint_matrix_s_jacobian(r)  # [..., n_s, k, p]
+        # Σ_a Σ_k g_a ∂A_s[a, k]/∂r_l (Q_r v_ω)_k.
+        gradient[..., n_s:] += np.einsum("...a,...akl,...k->...l", g, dA, weighted)
         return gradient

@@ -1,8 +1,7 @@
 """Simulation: integrators, hybrid events, logs, and batched groups of agents."""
 
 from .arm_group import ArmGroup
-from .batch import WheeledGoalGroup, WheeledTeamGroup
-from .groups import AgentGroup, NetworkArrays, PerAgentGroup
+from .groups import AgentGroup, FamilyGroup, NetworkArrays, PerAgentGroup
 from .result import AgentLog, SimulationResult, SwitchEvent
 from .simulator import Agent, SimulationOptions, simulate
 from .underactuated_group import UnderactuatedGroup
@@ -11,6 +10,7 @@ __all__ = [
     "Agent",
     "AgentGroup",
     "AgentLog",
+    "FamilyGroup",
     "ArmGroup",
     "NetworkArrays",
     "PerAgentGroup",
@@ -18,7 +18,5 @@ __all__ = [
     "SimulationResult",
     "SwitchEvent",
     "UnderactuatedGroup",
-    "WheeledGoalGroup",
-    "WheeledTeamGroup",
     "simulate",
 ]

@@ -17,9 +17,9 @@ take agents of one model and one controller family and replace the per-agent
 calls by array expressions; a test checks each against the per-agent path to
 round-off.
 
-Modes: a group keeps its members' modes. ``modes`` is a list with one entry
-per member (whatever the controller uses); batched groups may use an integer
-array.
+Modes: a group keeps its members' modes: :class:`PerAgentGroup` a list of
+one mode, :class:`FamilyGroup` the law's own mode over the batch (integer
+arrays with a leading axis).
 """
 
 from __future__ import annotations
@@ -144,13 +144,13 @@ class AgentGroup(ABC):
 
     def settle(
         self, t: float, state: Any, modes: Any, z: Array | None
-    ) -> list[tuple[int, str, int, int]]:
-        """Apply every transition whose guard is already positive (in place on ``modes``).
+    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
+        """Apply every transition whose guard is already positive.
 
-        Returns (member position, guard name, branch before, branch after) for
-        each transition made, in order.
+        Returns the new modes and, for each transition made, (member position,
+        guard name, branch before, branch after), member by member in order.
         """
-        return []
+        return modes, []
 
     @abstractmethod
     def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
@@ -316,27 +316,32 @@ class PerAgentGroup(AgentGroup):
 
     def settle(
         self, t: float, state: Any, modes: Any, z: Array | None
-    ) -> list[tuple[int, str, int, int]]:
+    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
         """Fire the controller's positive guards, one at a time."""
         controller = self.controller
         if not controller.guard_names:
-            return []
+            return modes, []
         made = []
         for _ in range(MAX_INSTANT_TRANSITIONS):
             firing = np.flatnonzero(self.guards(t, state, modes[0], z) > 0.0)
             if firing.size == 0:
-                return made
+                return modes, made
             guard = int(firing[0])
             before = controller.branch_code(modes[0])
             modes[0] = controller.transition(t, state, modes[0], guard)
             made.append(
-                (0, controller.guard_names[guard], before, controller.branch_code(modes[0]))
+                (
+                    0,
+                    controller.guard_names[guard],
+                    int(before),
+                    int(controller.branch_code(modes[0])),
+                )
             )
         raise RuntimeError(f"{self.agent.name}: guards keep firing at t = {t}")
 
     def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
         """[branch code]."""
-        return np.array([self.controller.branch_code(modes[0])], dtype=np.int64)
+        return np.asarray(self.controller.branch_code(modes[0]), dtype=np.int64).reshape(1)
 
     def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
         """([H_d], [V_d])."""
@@ -361,3 +366,145 @@ class PerAgentGroup(AgentGroup):
             return np.array([np.nan])
         kinetic, potential = self.controller.compute_matching_residuals(state, modes[0])
         return np.array([float(np.max(np.abs(np.concatenate([kinetic, potential]))))])
+
+
+class FamilyGroup(AgentGroup):
+    """Agents of one family, stepped with the family's own methods on stacked objects.
+
+    The members share a model class, a law class and a
+    :func:`~nhpbc.batching.signature`; :func:`~nhpbc.batching.stack` makes
+    one model and one controller whose parameters carry the batch axis, and
+    every quantity (reduced state, τ, guards, modes, energies) is the
+    family's own method evaluated over [N, ...]: nothing is written for the
+    group. A team member's network input comes from
+    :class:`~nhpbc.team.graph.NetworkArrays` (its neighbours' rows only).
+    """
+
+    def __init__(
+        self,
+        agents: Sequence[Any],
+        members: Sequence[int],
+        offsets: Sequence[int],
+        index: dict[str, int],
+        dim: int,
+    ) -> None:
+        """Build it.
+
+        Args:
+            agents: the members (one signature).
+            members: their team indices.
+            offsets: where each member's q starts in the team state vector.
+            index: team index of every agent name.
+            dim: ℓ of the team's z.
+        """
+        from ..batching import stack
+
+        super().__init__(agents, members, offsets)
+        self.model = stack([agent.model for agent in self.agents])
+        self.controller = stack([agent.controller for agent in self.agents])
+        self.cooperative = bool(getattr(self.controller, "cooperative", False))
+        self.network = (
+            NetworkArrays([agent.controller.coupling for agent in self.agents], index, dim)
+            if self.cooperative
+            else None
+        )
+        self.guard_names = tuple(self.agents[0].controller.guard_names)
+        self._u: Array | None = None
+
+    def attach_avoidance(self, avoidance: Any) -> None:
+        """Nothing to do: a member's law reads its sensed repulsion itself.
+
+        The stacked laws hold the members' repulsions as one
+        :class:`~nhpbc.potentials.repulsive_potential.RepulsionRows` over the
+        avoidance layer's arrays.
+        """
+
+    def evaluate(self, x: Array) -> Any:
+        """The members' reduced state [N, ...]."""
+        return self.model.reduce(x[self.index_q], x[self.index_p])
+
+    def positions(self, state: Any) -> Array:
+        """Q [N, n]."""
+        return state.q  # type: ignore[no-any-return]
+
+    def velocities(self, state: Any) -> tuple[Array, Array]:
+        """(q̇ [N, n], ν [N, r])."""
+        return state.qdot, state.nu
+
+    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+        """The model's right-hand side over the group."""
+        return self.model.dynamics(state, tau)  # type: ignore[no-any-return]
+
+    def cooperative_variables(self, state: Any) -> Array | None:
+        """Z [N, ℓ]."""
+        if not self.cooperative:
+            return None
+        return self.controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]
+
+    def _network_input(self, state: Any, z: Array | None) -> Array:
+        assert self.network is not None and z is not None
+        return self.network.compute(z[self.members], z)
+
+    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+        """τ [N, m] from the law (team members: with their network input)."""
+        if self.cooperative:
+            self._u = self._network_input(state, z)
+            return self.controller.compute_team_input(state, modes, self._u)  # type: ignore[no-any-return]
+        return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
+
+    def _guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+        if self.cooperative:
+            u = self._network_input(state, z)
+            return self.controller.compute_team_guards(t, state, modes, u)  # type: ignore[no-any-return]
+        return self.controller.compute_guards(t, state, modes)  # type: ignore[no-any-return]
+
+    def initial_modes(self, t: float, state: Any) -> Any:
+        """The law's initial mode, over the group."""
+        return self.controller.initial_mode(t, state)
+
+    def settle(
+        self, t: float, state: Any, modes: Any, z: Array | None
+    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
+        """Fire each member's first positive guard, again until none is positive."""
+        if not self.guard_names:
+            return modes, []
+        made: list[tuple[int, str, int, int]] = []
+        for _ in range(MAX_INSTANT_TRANSITIONS):
+            guards = self._guards(t, state, modes, z)
+            firing = guards > 0.0
+            if not np.any(firing):
+                made.sort(key=lambda event: event[0])  # member by member, stable
+                return modes, made
+            first = np.where(np.any(firing, axis=-1), np.argmax(firing, axis=-1), -1)
+            before = self.branch_codes(modes)
+            modes = self.controller.transition(t, state, modes, first)
+            after = self.branch_codes(modes)
+            for j in np.flatnonzero(first >= 0).tolist():
+                made.append((j, self.guard_names[first[j]], int(before[j]), int(after[j])))
+        raise RuntimeError(f"{self.names}: guards keep firing at t = {t}")
+
+    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+        """Branch code of each member [N]."""
+        codes = np.asarray(self.controller.branch_code(modes), dtype=np.int64)
+        return np.broadcast_to(codes, (len(self),))
+
+    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+        """(H_d [N], V_d [N]) (team members: at the network input of the last inputs)."""
+        if self.cooperative:
+            assert self._u is not None
+            energy = self.controller.compute_team_energy(state, modes, self._u)
+        else:
+            energy = self.controller.compute_energy(state, modes)
+        count = (len(self),)
+        return np.broadcast_to(energy.H_d, count), np.broadcast_to(energy.V_d, count)
+
+    def momenta(self, state: Any) -> Array:
+        """P [N, n]."""
+        return state.p  # type: ignore[no-any-return]
+
+    def residuals(self, state: Any) -> Array:
+        """Max |Aᵀ q̇| of each member [N]."""
+        residual = self.model.constraint_residual(state.q, state.qdot)
+        if residual.shape[-1] == 0:
+            return np.zeros(len(self))
+        return np.max(np.abs(residual), axis=-1)  # type: ignore[no-any-return]

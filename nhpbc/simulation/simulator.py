@@ -30,7 +30,7 @@ from ..checks import as_vector, check_positive
 from ..controllers.controller import Controller
 from ..exceptions import ConfigurationError
 from ..models.model import ConstrainedModel
-from .groups import MAX_INSTANT_TRANSITIONS, AgentGroup, PerAgentGroup
+from .groups import MAX_INSTANT_TRANSITIONS, AgentGroup, FamilyGroup, PerAgentGroup
 from .result import AgentLog, AvoidanceLog, SimulationResult, SwitchEvent, TeamLog
 
 Array = npt.NDArray[np.float64]
@@ -206,20 +206,23 @@ class _Team:
     def build_groups(self, batch: str = "auto") -> list[AgentGroup]:
         """The agents in groups: batched where allowed (``batch``), else one per agent.
 
-        Groups are ordered by their first member; every agent is in exactly one.
+        Agents whose model and law are written over a batch axis
+        (:mod:`nhpbc.batching`) are grouped by (model class, law class,
+        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; arms and
+        underactuated agents that do not react to avoidance go to their own
+        groups. Groups are ordered by their first member; every agent is in
+        exactly one.
         """
         from .arm_group import ArmGroup
-        from .batch import WheeledGoalGroup, WheeledTeamGroup
         from .underactuated_group import UnderactuatedGroup
 
         offsets = [sq.start for sq, _ in self.slices]
         kinds: dict[tuple[Any, ...], list[int]] = {}
         if batch != "never":
             for i, agent in enumerate(self.agents):
-                if WheeledTeamGroup.accepts(agent) and i in self.cooperative:
-                    key: tuple[Any, ...] = (WheeledTeamGroup, _batch_signature(agent))
-                elif WheeledGoalGroup.accepts(agent):
-                    key = (WheeledGoalGroup, _batch_signature(agent))
+                key = _family_key(agent, i in self.cooperative)
+                if key is not None:
+                    pass
                 elif ArmGroup.accepts(agent) and not self._reacts(i):
                     key = (ArmGroup, agent.model.n)
                 elif UnderactuatedGroup.accepts(agent) and not self._reacts(i):
@@ -230,9 +233,10 @@ class _Team:
         smallest = 1 if batch == "always" else BATCH_THRESHOLD
         grouped: dict[int, AgentGroup] = {}
         batched: set[int] = set()
-        for (kind, _), members in kinds.items():
+        for key, members in kinds.items():
             if len(members) < smallest:
                 continue
+            kind = key[0]
             group = kind(
                 [self.agents[i] for i in members],
                 members,
@@ -240,15 +244,24 @@ class _Team:
                 self.index,
                 self.dim,
             )
+            if kind is FamilyGroup and not _probe(group, self):
+                continue  # a law that does not evaluate over a batch: one by one
             if self.avoidance is not None:
                 group.attach_avoidance(self.avoidance)
             grouped[members[0]] = group
-            batched.update(members)
+            if len(members) > 1:
+                # Read from the avoidance layer's arrays, not from per-agent writes.
+                batched.update(members)
+            else:
+                grouped[members[0]] = group
         groups: list[AgentGroup] = []
+        placed: set[int] = set()
+        for group in grouped.values():
+            placed.update(group.members.tolist())
         for i, agent in enumerate(self.agents):
             if i in grouped:
                 groups.append(grouped[i])
-            elif i not in batched:
+            elif i not in placed:
                 groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
         self.batched = batched
         return groups
@@ -500,12 +513,52 @@ class _Team:
         )
 
 
-def _batch_signature(agent: Agent) -> tuple[Any, ...]:
-    """What agents must share to be batched together: model class, actuation, damping kind."""
-    model = agent.model
-    law = getattr(agent.controller, "law", agent.controller)
-    actuation = getattr(model, "actuation", "differential")
-    return (type(model), actuation, law.B is None)
+def _family_key(agent: Agent, cooperative: bool) -> tuple[Any, ...] | None:
+    """(FamilyGroup, classes, signature) of an agent whose model and law batch; None otherwise."""
+    from ..batching import batchable, signature
+
+    model, controller = agent.model, agent.controller
+    if not (batchable(model) and batchable(controller)):
+        return None
+    if cooperative != bool(getattr(controller, "cooperative", False)):
+        return None
+    return (FamilyGroup, type(model), type(controller), signature((model, controller)))
+
+
+def _probe(group: FamilyGroup, team: _Team) -> bool:
+    """The group's stacked law gives each member's own τ at the start (to round-off).
+
+    A subclass that overrides a method with code for one agent only would
+    silently mix the members up; such a group is stepped one agent at a
+    time instead.
+    """
+    x = team.initial_state()
+    try:
+        state = group.evaluate(x)
+        z = None
+        if group.cooperative:
+            z = np.full((len(team.agents), team.dim), np.nan)
+            z[group.members] = group.cooperative_variables(state)
+            for i in team.cooperative:
+                if i not in set(group.members.tolist()):
+                    agent = team.agents[i]
+                    z[i] = agent.controller.compute_cooperative_variable(agent.q0)  # type: ignore[attr-defined]
+        modes = group.initial_modes(0.0, state)
+        tau = np.asarray(group.inputs(state, modes, z, 0.0))
+    except Exception:  # noqa: BLE001 - any failure means: not batchable
+        return False
+    u = group._u
+    for j, agent in enumerate(group.agents):
+        member = agent.model.reduce(agent.q0, x[group.index_p[j]])
+        mode = agent.controller.initial_mode(0.0, member)
+        if u is not None:
+            own = agent.controller.compute_team_input(member, mode, u[j])  # type: ignore[attr-defined]
+        else:
+            own = agent.controller.compute_input(member, mode)
+        scale = 1.0 + float(np.max(np.abs(own)))
+        if tau.shape[0] != len(group) or not np.all(np.abs(tau[j] - own) <= 1e-9 * scale):
+            return False
+    return True
 
 
 def simulate(
@@ -742,7 +795,8 @@ def _run_sampled(
         logged = step % log_every == 0 or step == steps
         team.sense_groups(groups, states, t, margin if logged else 0.0)
         for g, (group, state) in enumerate(zip(groups, states, strict=True)):
-            for j, guard, before, after in group.settle(t, state, modes[g], z):
+            modes[g], made = group.settle(t, state, modes[g], z)
+            for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
         taus = [
@@ -960,7 +1014,6 @@ def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str
     avoidance keep the per-sample path (their law needs others' states), and
     so do arms (their cost per row is Pinocchio's, batched or not).
     """
-    from .batch import GoalModes, WheeledGoalGroup
     from .underactuated_group import UnderactuatedGroup
 
     out: dict[int, dict[str, Array]] = {}
@@ -971,9 +1024,10 @@ def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str
         if i in team.cooperative:
             continue
         modes: Any = [s[2][i] for s in samples]
-        if WheeledGoalGroup.accepts(agent):
-            kind: type[AgentGroup] = WheeledGoalGroup
-            modes = GoalModes.of(modes)
+        kind: Any
+        if _family_key(agent, False) is not None:
+            kind = FamilyGroup
+            modes = _stack_modes(modes)
         elif UnderactuatedGroup.accepts(agent):
             kind = UnderactuatedGroup
         else:
@@ -981,10 +1035,19 @@ def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str
         sq, sp = team.slices[i]
         width = agent.model.n + agent.model.n - agent.model.k
         X = np.concatenate([np.concatenate([x[sq], x[sp]]) for _, x, _, _ in samples])
-        group = kind([agent] * rows, [i] * rows, np.arange(rows) * width)  # type: ignore[call-arg]
-        state = group.evaluate(X)
-        tau = group.inputs(state, modes, None, 0.0)
-        H_d, V_d = group.energies(state, modes)
+        if kind is FamilyGroup:
+            group = kind([agent] * rows, [i] * rows, np.arange(rows) * width, team.index, 0)
+        else:
+            group = kind([agent] * rows, [i] * rows, np.arange(rows) * width)
+        try:
+            state = group.evaluate(X)
+            tau = np.asarray(group.inputs(state, modes, None, 0.0))
+            H_d, V_d = group.energies(state, modes)
+            checked = _matches_own_law(team, i, samples, tau)
+        except Exception:  # noqa: BLE001 - a law for one agent at a time: per sample
+            checked = False
+        if not checked:
+            continue
         _, nu = group.velocities(state)
         out[i] = {
             "q": group.positions(state),
@@ -999,6 +1062,29 @@ def _log_rows_batched(team: _Team, samples: list[_Sample]) -> dict[int, dict[str
             "matching": group.matching(state, modes),
         }
     return out
+
+
+def _matches_own_law(team: _Team, i: int, samples: list[_Sample], tau: Array) -> bool:
+    """τ of agent i's first and last logged samples, batched, equals its law's own."""
+    agent = team.agents[i]
+    if tau.shape[0] != len(samples):
+        return False
+    for row in (0, len(samples) - 1):
+        _, x, modes, _ = samples[row]
+        own = agent.controller.compute_input(team.reduce(i, x), modes[i])
+        if not np.all(np.abs(tau[row] - own) <= 1e-9 * (1.0 + float(np.max(np.abs(own))))):
+            return False
+    return True
+
+
+def _stack_modes(modes: list[Any]) -> Any:
+    """One agent's modes at several samples as one mode over a batch axis."""
+    first = modes[0]
+    if first is None:
+        return None
+    if isinstance(first, tuple) and hasattr(first, "_fields"):
+        return type(first)._make(np.stack(fields) for fields in zip(*modes, strict=True))
+    return np.stack([np.asarray(mode) for mode in modes])
 
 
 def _assemble(

@@ -109,6 +109,9 @@ class FramePositionVariable(CooperativeVariable):
 class CooperativeController(Controller):
     """A local IDA-PBC law plus the distributed input (module docstring)."""
 
+    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
+    batchable = False
+
     cooperative = True
 
     def __init__(

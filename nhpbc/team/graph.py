@@ -72,6 +72,19 @@ class LocalCoupling:
         """Names of the neighbours."""
         return tuple(name for name, _, _ in self.neighbours)
 
+    @classmethod
+    def __batch__(cls, members: list[LocalCoupling]) -> tuple[LocalCoupling, ...]:
+        """A batch of agents keeps each member's own coupling.
+
+        The simulator's groups build their edge arrays from them
+        (:class:`~nhpbc.simulation.groups.NetworkArrays`).
+        """
+        return tuple(members)
+
+    def __batch_signature__(self) -> tuple[str, ...]:
+        """Any two couplings batch together: their edges are data, not structure."""
+        return ("local_coupling",)
+
     def compute_input(self, z_own: Array, neighbour_z: Mapping[str, Array]) -> Array:
         """u_i from the agent's own z and its neighbours' z only.
 

@@ -36,13 +36,14 @@ from ..controllers.pcd_controller import (
     HOLD,
     STEER,
     BranchSwitch,
+    GyroscopicInterconnection,
     check_block_damping,
-    gyroscopic_interconnection,
 )
 from ..exceptions import ConfigurationError
+from ..linalg import mtv, mv, quadratic
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
-from ..potentials.potential import Potential
+from ..potentials.potential import Potential, ZeroPotential
 from .cooperative import CooperativeVariable
 from .graph import LocalCoupling
 
@@ -62,77 +63,23 @@ class AxlePointVariable(CooperativeVariable):
         self._Psi[0, 0] = self._Psi[1, 1] = 1.0
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """(x, y[, h]) and the selection Ψ."""
-        z = q[:2] if self.dim == 2 else np.array([q[0], q[1], self.height])
+        """(x, y[, h]) [..., ℓ] and the selection Ψ [n, ℓ]."""
+        if self.dim == 2:
+            return q[..., :2], self._Psi
+        z = np.empty(q.shape[:-1] + (3,))
+        z[..., :2] = q[..., :2]
+        z[..., 2] = self.height
         return z, self._Psi
 
 
-class _NetworkSteeringPotential(Potential):
-    """V_c (neighbours frozen) + V_dr built on g = ∂V_c/∂s, set per evaluation.
-
-    In branch 2 (``hold``) V_dr is ½ (r - r*)ᵀ Q* (r - r*) instead.
-    """
-
-    def __init__(self, model: PcdModel, Psi: Array, weight: Array) -> None:
-        self.model = model
-        self.Psi_s = Psi[: model.n_s]  # [n_s, ℓ]
-        self.weight = weight
-        self.u: Array | None = None
-        self.stiffness: Array | None = None
-        self.hold: tuple[Array, Array] | None = None  # (r*, Q*) in branch 2
-        self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
-
-    def _g(self, q: Array) -> Array:
-        """G of the steering term: -Ψ_s u + ∂U_s/∂s (the saturated field)."""
-        assert self.u is not None
-        g = -self.Psi_s @ self.u
-        if self.repulsion is not None:
-            g = g + self.repulsion.steering.compute_gradient(q)[: self.model.n_s]
-        return g
-
-    def compute_value(self, q: Array) -> float:
-        """V_dr (+ the repulsion U_i); V_c belongs to the team."""
-        extra = 0.0 if self.repulsion is None else self.repulsion.compute_value(q)
-        if self.hold is not None:
-            e = q[self.model.n_s :] - self.hold[0]
-            return 0.5 * float(e @ self.hold[1] @ e) + extra
-        g = self._g(q)
-        v = self.model.constraint_matrix_s(q[self.model.n_s :]).T @ g
-        return 0.5 * float(v @ self.weight @ v) + extra
-
-    def compute_gradient(self, q: Array) -> Array:
-        """∂(V_c + U_i + V_dr)/∂q with the neighbours' z (and the others' geometry) fixed."""
-        model, n_s = self.model, self.model.n_s
-        assert self.stiffness is not None
-        g = self._g(q)
-        gradient = np.zeros(model.n)
-        if self.repulsion is not None:
-            gradient[n_s:] = self.repulsion.compute_gradient(q)[n_s:]
-        # The translation feels the network and the full field U_i.
-        translation = -self.Psi_s @ self.u  # type: ignore[operator]
-        if self.repulsion is not None:
-            translation = translation + self.repulsion.compute_gradient(q)[:n_s]
-        if self.hold is not None:
-            gradient[:n_s] = translation
-            gradient[n_s:] += self.hold[1] @ (q[n_s:] - self.hold[0])
-            return gradient
-        A_s = model.constraint_matrix_s(q[n_s:])
-        weighted = self.weight @ (A_s.T @ g)
-        # ∂g/∂q: the network's stiffness on s, plus the repulsion's Hessian rows.
-        dg = np.zeros((n_s, model.n))
-        dg[:, :n_s] = self.Psi_s @ self.stiffness @ self.Psi_s.T
-        if self.repulsion is not None:
-            dg += self.repulsion.steering.compute_hessian(q)[:n_s]
-        gradient[:n_s] = translation
-        gradient += (A_s @ weighted) @ dg
-        dA = model.constraint_matrix_s_jacobian(q[n_s:])
-        k, p = dA.shape[1], dA.shape[2]
-        gradient[n_s:] += weighted @ (g @ dA.reshape(n_s, k * p)).reshape(k, p)
-        return gradient
-
-
 class PcdCooperativeController(Controller):
-    """The proposed law of a wheeled agent, driven by its neighbours' z."""
+    """The proposed law of a wheeled agent, driven by its neighbours' z.
+
+    The law is :meth:`IdaPbcController.compute_input_from_gradient` with the
+    gradient of V_c (neighbours frozen) + U_i + V_dr, where V_dr is built on
+    g = -Ψ_s u + ∂U_s/∂s (module docstring); every method works over a
+    batch of agents (``nhpbc.batching``), with u [..., ℓ] the network input.
+    """
 
     #: A wheeled law: accepts the gyroscopic term and the rotated steering field.
     wheeled_avoidance = True
@@ -166,7 +113,7 @@ class PcdCooperativeController(Controller):
         self.coupling = coupling
         self.variable = variable
         n_free = model.n_s - model.k
-        Q = check_positive_definite(as_matrix(Q_r, model.k, f"{field}.Q_r"), f"{field}.Q_r")
+        self.Q_r = check_positive_definite(as_matrix(Q_r, model.k, f"{field}.Q_r"), f"{field}.Q_r")
         q_ref = np.zeros(model.n)
         S = model.velocity_basis(q_ref)
         M_t = S.T @ model.mass_matrix(q_ref) @ S
@@ -177,17 +124,20 @@ class PcdCooperativeController(Controller):
             M_d[n_free:, n_free:] = as_matrix(M_dr, model.n_r, f"{field}.M_dr")
         M_d[:n_free, n_free:] = M_d[n_free:, :n_free] = 0.0
         _, Psi = variable.compute(q_ref)
-        self.potential = _NetworkSteeringPotential(model, Psi, Q)
+        self.Psi_s = Psi[: model.n_s]  # [n_s, ℓ]
         self.law = IdaPbcController(
-            model, self.potential, M_d, damping=damping, reduced_damping=reduced_damping
+            model, ZeroPotential(model.n), M_d, damping=damping, reduced_damping=reduced_damping
         )
         check_block_damping(
             self.law, f"{field}.K_v" if damping is not None else f"{field}.reduced_damping"
         )
-        self._stiffness = coupling.stiffness()
+        # ∂g/∂s of the network part: Ψ_s (Σ_j W_ij + K_L) Ψ_sᵀ [n_s, n_s].
+        self.network_stiffness = self.Psi_s @ coupling.stiffness() @ self.Psi_s.T
+        self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
         self.switch = switch or BranchSwitch()
         self.goal_r: Array | None = None
         self.Q_r_goal: Array | None = None
+        self._last_u: Array | None = None
         if goal_r is not None:
             self.goal_r = as_vector(goal_r, model.n_r, f"{field}.goal.r")
             if Q_r_goal is None:
@@ -205,8 +155,100 @@ class PcdCooperativeController(Controller):
         return self.coupling.neighbour_names
 
     def compute_cooperative_variable(self, q: Array) -> Array:
-        """z_i = (x, y[, h])."""
+        """z_i = (x, y[, h]) [..., ℓ]."""
         return self.variable.compute(q)[0]
+
+    def compute_network_input(self, q: Array, neighbour_z: Mapping[str, Array]) -> Array:
+        """u_i [ℓ] from the agent's own q and its neighbours' z (one agent)."""
+        return self.coupling.compute_input(self.compute_cooperative_variable(q), neighbour_z)
+
+    # -- the potential V_c (neighbours frozen) + U_i + V_dr ----------------------
+
+    def _g(self, q: Array, u: Array) -> Array:
+        """G of the steering term: -Ψ_s u + ∂U_s/∂s (the saturated field) [..., n_s]."""
+        g = -mv(self.Psi_s, u)
+        if self.repulsion is not None:
+            g = g + self.repulsion.steering.compute_gradient(q)[..., : self.model.n_s]
+        return g
+
+    def _holding(self, mode: Any) -> npt.NDArray[np.bool_] | None:
+        """Members in branch 2 (None: nobody can be)."""
+        if self.goal_r is None or mode is None:
+            return None
+        holding = np.asarray(mode) == HOLD
+        return holding if np.any(holding) else None
+
+    def compute_potential_gradient(self, q: Array, mode: Any, u: Array) -> Array:
+        """∂(V_c + U_i + V_dr)/∂q [..., n], the neighbours' z and the others' geometry fixed."""
+        model, n_s = self.model, self.model.n_s
+        g = self._g(q, u)
+        translation = -mv(self.Psi_s, u)
+        gradient = np.zeros(g.shape[:-1] + (model.n,))
+        if self.repulsion is not None:
+            field = self.repulsion.compute_gradient(q)
+            gradient[..., n_s:] = field[..., n_s:]
+            translation = translation + field[..., :n_s]
+        gradient[..., :n_s] = translation
+        base = gradient.copy() if self.goal_r is not None else None
+        # ∂g/∂q: the network's stiffness on s, plus the repulsion's Hessian rows.
+        r = q[..., n_s:]
+        A_s = model.constraint_matrix_s(r)
+        weighted = mv(self.Q_r, mtv(A_s, g))
+        lever = mv(A_s, weighted)  # A_s Q_r v_ω [..., n_s]
+        gradient[..., :n_s] += mtv(self.network_stiffness, lever)
+        if self.repulsion is not None:
+            rows = self.repulsion.steering.compute_hessian(q)[..., :n_s, :]
+            gradient += mtv(rows, lever)
+        dA = model.constraint_matrix_s_jacobian(r)
+        gradient[..., n_s:] += np.einsum("...a,...akl,...k->...l", g, dA, weighted)
+        holding = self._holding(mode)
+        if holding is not None:
+            assert base is not None and self.goal_r is not None and self.Q_r_goal is not None
+            base[..., n_s:] += mv(self.Q_r_goal, r - self.goal_r)
+            gradient = np.where(holding[..., None], base, gradient)
+        return gradient
+
+    def compute_potential_value(self, q: Array, mode: Any, u: Array) -> Array:
+        """V_dr (+ the repulsion U_i) [...]; V_c belongs to the team."""
+        n_s = self.model.n_s
+        v = mtv(self.model.constraint_matrix_s(q[..., n_s:]), self._g(q, u))
+        value = 0.5 * quadratic(self.Q_r, v)
+        holding = self._holding(mode)
+        if holding is not None:
+            assert self.goal_r is not None and self.Q_r_goal is not None
+            hold = 0.5 * quadratic(self.Q_r_goal, q[..., n_s:] - self.goal_r)
+            value = np.where(holding, hold, value)
+        if self.repulsion is not None:
+            value = value + self.repulsion.compute_value(q)
+        return value
+
+    # -- the law -------------------------------------------------------------------
+
+    def compute_team_input(self, state: ReducedState, mode: Any, u: Array) -> Array:
+        """τ [..., m] from the agent's own state and its network input u [..., ℓ]."""
+        gradient = self.compute_potential_gradient(state.q, mode, u)
+        return self.law.compute_input_from_gradient(state, gradient)
+
+    def compute_team_energy(self, state: ReducedState, mode: Any, u: Array) -> DesiredEnergy:
+        """Kinetic energy + V_dr (+ U_i) [...]."""
+        return self.law.compute_energy_from_potential(
+            state, self.compute_potential_value(state.q, mode, u)
+        )
+
+    def compute_team_guards(self, t: float, state: ReducedState, mode: Any, u: Array) -> Array:
+        """Branch 1 → 2 once ‖g‖ < s^d and ‖ṡ‖ < ṡ^d (with an orientation goal) [..., 1]."""
+        batch = state.q.shape[:-1]
+        if self.goal_r is None:
+            return np.full(batch + (1,), -1.0)
+        g = -mv(self.Psi_s, u)
+        speed = np.linalg.norm(state.qdot[..., : self.model.n_s], axis=-1)
+        sw = self.switch
+        guard = np.minimum(
+            sw.position_threshold - np.linalg.norm(g, axis=-1), sw.velocity_threshold - speed
+        )
+        return np.where(np.asarray(mode) == HOLD, -1.0, guard)[..., None]
+
+    # -- the per-agent API: neighbours' z by name ------------------------------------
 
     def compute_input(
         self, state: ReducedState, mode: Any = None, neighbour_z: Mapping[str, Array] | None = None
@@ -214,42 +256,8 @@ class PcdCooperativeController(Controller):
         """τ_i from the agent's own state and its neighbours' z."""
         if neighbour_z is None:
             raise TypeError("a team agent's input needs its neighbours' z")
-        self._set(state.q, neighbour_z, mode)
-        return self.law.compute_input(state)
-
-    def attach_repulsion(
-        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
-    ) -> None:
-        """Put the sensed repulsion into V_ds: g = -Ψ_s u + ∂U_i/∂s steers the heading away.
-
-        ``gyroscopic`` > 0 adds the skew coupling of
-        :func:`~nhpbc.controllers.pcd_controller.gyroscopic_interconnection`.
-        """
-        self.potential.repulsion = repulsion
-        if gyroscopic:
-            self.law._J_function = gyroscopic_interconnection(
-                self.model, self.law.J.copy(), repulsion, gyroscopic, reference
-            )
-
-    def _set(self, q: Array, neighbour_z: Mapping[str, Array], mode: Any = STEER) -> None:
-        z, _ = self.variable.compute(q)
-        self.potential.u = self.coupling.compute_input(z, neighbour_z)
-        self.potential.stiffness = self._stiffness
-        self._hold(mode)
-
-    def _hold(self, mode: Any) -> None:
-        if mode == HOLD and self.goal_r is not None and self.Q_r_goal is not None:
-            self.potential.hold = (self.goal_r, self.Q_r_goal)
-        else:
-            self.potential.hold = None
-
-    def initial_mode(self, t: float, state: ReducedState) -> int:
-        """Branch 1."""
-        return STEER
-
-    def branch_code(self, mode: Any) -> int:
-        """1 or 2."""
-        return int(mode) if mode is not None else STEER
+        self._last_u = self.compute_network_input(state.q, neighbour_z)
+        return self.compute_team_input(state, mode, self._last_u)
 
     def compute_guards(
         self,
@@ -258,27 +266,43 @@ class PcdCooperativeController(Controller):
         mode: Any,
         neighbour_z: Mapping[str, Array] | None = None,
     ) -> Array:
-        """Branch 1 → 2 once ‖g‖ < s^d and ‖ṡ‖ < ṡ^d (with an orientation goal)."""
-        if self.goal_r is None or mode == HOLD or neighbour_z is None:
+        """The guards of :meth:`compute_team_guards` from the neighbours' z."""
+        if neighbour_z is None:
             return np.full(1, -1.0)
-        z, _ = self.variable.compute(state.q)
-        g = -self.potential.Psi_s @ self.coupling.compute_input(z, neighbour_z)
-        speed = float(np.linalg.norm(state.qdot[: self.model.n_s]))  # type: ignore[attr-defined]
-        sw = self.switch
-        return np.array(
-            [min(sw.position_threshold - float(np.linalg.norm(g)), sw.velocity_threshold - speed)]
-        )
-
-    def transition(self, t: float, state: ReducedState, mode: Any, guard: int) -> int:
-        """Enter branch 2."""
-        return HOLD
+        u = self.compute_network_input(state.q, neighbour_z)
+        return self.compute_team_guards(t, state, mode, u)
 
     def compute_energy(self, state: ReducedState, mode: Any = None) -> DesiredEnergy:
-        """Kinetic energy + V_dr (needs the last neighbours' z; NaN before any input)."""
-        if self.potential.u is None:
+        """Kinetic energy + V_dr at the last input's network input (NaN before any input)."""
+        if self._last_u is None:
             return DesiredEnergy(float("nan"), float("nan"))
-        self._hold(mode)
-        return self.law.compute_energy(state)
+        return self.compute_team_energy(state, mode, self._last_u)
+
+    def attach_repulsion(
+        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
+        """Put the sensed repulsion into V_ds: g = -Ψ_s u + ∂U_i/∂s steers the heading away.
+
+        ``gyroscopic`` > 0 adds the skew coupling of
+        :class:`~nhpbc.controllers.pcd_controller.GyroscopicInterconnection`.
+        """
+        self.repulsion = repulsion
+        if gyroscopic:
+            self.law._J_function = GyroscopicInterconnection(
+                self.model, self.law.J.copy(), repulsion, gyroscopic, reference
+            )
+
+    def initial_mode(self, t: float, state: ReducedState) -> npt.NDArray[np.int64]:
+        """Branch 1, every member."""
+        return np.full(state.q.shape[:-1], STEER, dtype=np.int64)
+
+    def branch_code(self, mode: Any) -> npt.NDArray[np.int64]:
+        """1 or 2, per member."""
+        return np.asarray(STEER if mode is None else mode, dtype=np.int64)
+
+    def transition(self, t: float, state: ReducedState, mode: Any, guard: Any) -> Any:
+        """Enter branch 2 where guard 0 fired (-1: stay)."""
+        return np.where(np.asarray(guard) == 0, HOLD, mode).astype(np.int64)
 
     def compute_goal_error(self, q: Array) -> GoalError | None:
         """Team agents have no goal of their own."""
