@@ -55,8 +55,24 @@ def _is_named_tuple(value: Any) -> bool:
 
 
 def batchable(obj: Any) -> bool:
-    """False when ``obj`` or its class opts out of batching (``batchable = False``)."""
-    return bool(getattr(obj, "batchable", True))
+    """False when ``obj``, or a family object it holds, opts out (``batchable = False``)."""
+    return _batchable(obj, set())
+
+
+def _batchable(value: Any, seen: set[int]) -> bool:
+    if isinstance(value, (np.ndarray, str, *_DATA, *_STRUCTURE)) or id(value) in seen:
+        return True
+    seen.add(id(value))
+    if isinstance(value, (tuple, list)):
+        return all(_batchable(item, seen) for item in value)
+    if isinstance(value, dict):
+        return all(_batchable(item, seen) for item in value.values())
+    if not getattr(value, "batchable", True):
+        return False
+    if getattr(type(value), "__batch__", None) is not None or _is_function(value):
+        return True
+    attributes = _attributes(value)
+    return attributes is None or all(_batchable(item, seen) for _, item in attributes)
 
 
 def signature(obj: Any) -> Hashable:

@@ -189,7 +189,7 @@ def _matching_pieces(agent: Any, state: Any) -> tuple[np.ndarray, np.ndarray]:
     kinetic = state.S.T @ (2.0 * (state.dH_dq - state.dV_dq))
     kinetic = kinetic - law._shaped(state, M_d, state.S.T @ (2.0 * kinetic_d))
     kinetic = kinetic - 2.0 * state.Y @ state.nu + 2.0 * law.interconnection_for(state) @ w
-    gradient = law._desired_potential(None).compute_gradient(state.q)
+    gradient = law.desired_potential_gradient(state.q, None)
     potential = state.S.T @ state.dV_dq - law._shaped(state, M_d, state.S.T @ gradient)
     return kinetic, potential
 

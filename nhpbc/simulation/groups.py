@@ -502,6 +502,16 @@ class FamilyGroup(AgentGroup):
         """P [N, n]."""
         return state.p  # type: ignore[no-any-return]
 
+    def matching(self, state: Any, modes: Any) -> Array:
+        """Largest matching residual of each member [N] (NaN: F̃ produces every force)."""
+        model = self.model
+        check = getattr(self.controller, "compute_matching_residuals", None)
+        if check is None or model.m >= model.n - model.k:
+            return np.full(len(self), np.nan)
+        kinetic, potential = check(state, modes)
+        both = np.concatenate([np.abs(kinetic), np.abs(potential)], axis=-1)
+        return np.max(both, axis=-1, initial=0.0)  # type: ignore[no-any-return]
+
     def residuals(self, state: Any) -> Array:
         """Max |Aᵀ q̇| of each member [N]."""
         residual = self.model.constraint_residual(state.q, state.qdot)

@@ -33,7 +33,7 @@ from ..checks import as_matrix, check_positive_definite
 from ..controllers.controller import Controller, DesiredEnergy, GoalError
 from ..controllers.ida_pbc import IdaPbcController
 from ..exceptions import ConfigurationError
-from ..linalg import solve
+from ..linalg import mtv, mv, solve, transpose
 from ..models.model import ReducedState
 from ..models.pinocchio_model import PinocchioModel
 from .graph import LocalCoupling
@@ -78,8 +78,8 @@ class CoordinateVariable(CooperativeVariable):
             self._Psi[index, column] = 1.0
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """q[indices] and a selection matrix."""
-        return q[self.indices], self._Psi
+        """q[indices] [..., ℓ] and a selection matrix [n, ℓ]."""
+        return q[..., self.indices], self._Psi
 
 
 class FramePositionVariable(CooperativeVariable):
@@ -108,9 +108,6 @@ class FramePositionVariable(CooperativeVariable):
 
 class CooperativeController(Controller):
     """A local IDA-PBC law plus the distributed input (module docstring)."""
-
-    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
-    batchable = False
 
     cooperative = True
 
@@ -150,9 +147,27 @@ class CooperativeController(Controller):
         return self.variable.compute(q)[0]
 
     def compute_network_input(self, state: ReducedState, neighbour_z: Mapping[str, Array]) -> Array:
-        """u_i from the neighbours' z."""
+        """u_i [ℓ] from the neighbours' z (one agent)."""
         z, _ = self.variable.compute(state.q)
         return self.coupling.compute_input(z, neighbour_z)
+
+    def compute_team_input(self, state: ReducedState, mode: Any, u: Array) -> Array:
+        """τ [..., m]: the local law plus the network term for the network input u [..., ℓ]."""
+        _, Psi = self.variable.compute(state.q)
+        z_dot = mtv(Psi, state.qdot)
+        M_d = self.law.desired_kinetic(state).M_d
+        force = self.law._shaped(state, M_d, mtv(state.S, mv(Psi, u - mv(self.K_d, z_dot))))
+        F_t = state.F_t
+        network = solve(transpose(F_t) @ F_t, mtv(F_t, force))
+        return self.law.compute_input(state, mode) + network
+
+    def compute_team_energy(self, state: ReducedState, mode: Any, u: Array) -> DesiredEnergy:
+        """The local H_d (V_c is counted once, for the team)."""
+        return self.law.compute_energy(state, mode)
+
+    def compute_team_guards(self, t: float, state: ReducedState, mode: Any, u: Array) -> Array:
+        """The local law's guards (they do not depend on the network)."""
+        return self.law.compute_guards(t, state, mode)
 
     def compute_input(
         self, state: ReducedState, mode: Any = None, neighbour_z: Mapping[str, Array] | None = None
@@ -160,14 +175,7 @@ class CooperativeController(Controller):
         """τ_i from the agent's own state and its neighbours' z."""
         if neighbour_z is None:
             raise TypeError("a team agent's input needs its neighbours' z")
-        z, Psi = self.variable.compute(state.q)
-        u = self.coupling.compute_input(z, neighbour_z)
-        z_dot = Psi.T @ state.qdot
-        M_d = self.law.desired_kinetic(state).M_d
-        force = self.law._shaped(state, M_d, state.S.T @ (Psi @ (u - self.K_d @ z_dot)))
-        F_t = state.F_t
-        network = solve(F_t.T @ F_t, F_t.T @ force)
-        return self.law.compute_input(state, mode) + network
+        return self.compute_team_input(state, mode, self.compute_network_input(state, neighbour_z))
 
     def attach_repulsion(
         self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0
