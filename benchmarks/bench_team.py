@@ -76,13 +76,15 @@ def step_time(kind: str, n: int, repeat: int = 5) -> float:
     scenario = scenario_from_dict(_ring(kind, n))
     team = _Team(scenario.agents, scenario.options)
     x = team.initial_state()
-    team.modes = [
-        a.controller.initial_mode(0.0, team.reduce(i, x)) for i, a in enumerate(team.agents)
+    groups = team.build_groups(scenario.options.batch)
+    modes = [
+        g.initial_modes(0.0, state)
+        for g, state in zip(groups, [g.evaluate(x) for g in groups], strict=True)
     ]
     best = np.inf
     for _ in range(repeat):
         start = time.perf_counter()
-        team.rhs(0.0, x)
+        team.closed_loop(groups, modes, 0.0, x)
         best = min(best, time.perf_counter() - start)
     return best
 

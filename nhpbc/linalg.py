@@ -34,8 +34,17 @@ def mtv(A: Array, x: Array) -> Array:
     return np.matmul(x[..., None, :], A)[..., 0, :]  # type: ignore[no-any-return]
 
 
+def dot(a: Array, b: Array) -> Array:
+    """aᵀ b over the last axis: [...]."""
+    if a.ndim == 1 and b.ndim == 1:
+        return a @ b  # type: ignore[no-any-return]
+    return np.sum(a * b, axis=-1)  # type: ignore[no-any-return]
+
+
 def quadratic(A: Array, x: Array) -> Array:
     """xᵀ A x for ``A`` [..., a, a] and ``x`` [..., a]: [...]."""
+    if A.ndim == 2 and x.ndim == 1:
+        return x @ A @ x  # type: ignore[no-any-return]
     return np.sum(x * mv(A, x), axis=-1)  # type: ignore[no-any-return]
 
 
@@ -55,15 +64,17 @@ def solve(A: Array, b: Array) -> Array:
     if d == 1:
         return b / A[..., 0]  # type: ignore[no-any-return]
     if d == 2:
-        a00, a01, a10, a11 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
+        single = A.ndim == 2 and b.ndim == 1
+        if single:  # plain floats: one agent's 2 × 2 system without numpy's per-call cost
+            (a00, a01), (a10, a11) = A.tolist()
+            b0, b1 = b.tolist()
+        else:
+            a00, a01, a10, a11 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
+            b0, b1 = b[..., 0], b[..., 1]
         det = a00 * a11 - a01 * a10
-        if np.any(det == 0.0):
+        if (det == 0.0) if single else np.any(det == 0.0):
             raise np.linalg.LinAlgError("Singular matrix")
-        b0, b1 = b[..., 0], b[..., 1]
-        x = np.empty(np.broadcast_shapes(np.shape(det), b.shape[:-1]) + (2,))
-        x[..., 0] = (a11 * b0 - a01 * b1) / det
-        x[..., 1] = (a00 * b1 - a10 * b0) / det
-        return x
+        return vector((a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det, batched=not single)
     if A.ndim == 2 and b.ndim == 1:
         return np.linalg.solve(A, b)  # type: ignore[no-any-return]
     A, b = np.broadcast_arrays(A, b[..., None])
@@ -73,6 +84,34 @@ def solve(A: Array, b: Array) -> Array:
 def solve_columns(A: Array, B: Array) -> Array:
     """Solve ``A X = B`` for ``A`` [..., d, d] and a matrix ``B`` [..., d, j]."""
     return transpose(solve(A[..., None, :, :], transpose(B)))
+
+
+def vector(*entries: Array | float, batched: bool | None = None) -> Array:
+    """The vector [..., d] of ``entries`` (scalars, or arrays over the batch axes).
+
+    One agent's entries are scalars: one ``np.array`` call, much cheaper than
+    stacking; a batch's entries are stacked along a new last axis.
+    ``batched`` says which (None: look at the entries).
+    """
+    if batched is None:
+        batched = any(isinstance(entry, np.ndarray) and entry.ndim for entry in entries)
+    if not batched:
+        return np.array(entries, dtype=float)
+    return np.stack(np.broadcast_arrays(*entries), axis=-1)
+
+
+def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Array:
+    """The matrix [..., a, b] of nested ``rows`` of entries (scalars or arrays over the batch).
+
+    ``batched`` as for :func:`vector`.
+    """
+    if batched is None:
+        batched = any(isinstance(e, np.ndarray) and e.ndim for row in rows for e in row)
+    if not batched:
+        return np.array(rows, dtype=float)
+    flat = [entry for row in rows for entry in row]
+    stacked = np.stack(np.broadcast_arrays(*flat), axis=-1)
+    return stacked.reshape(stacked.shape[:-1] + (len(rows), len(rows[0])))
 
 
 def batch_shape(q: Array) -> tuple[int, ...]:

@@ -405,9 +405,9 @@ def test_goal_group_equals_the_per_agent_path(name):
             assert H_b[j] == pytest.approx(H[0], rel=1e-12, abs=1e-12)
             assert V_b[j] == pytest.approx(V[0], rel=1e-12, abs=1e-12)
             assert np.array_equal(group.branch_codes(modes)[j : j + 1], g.branch_codes(m))
-        guards = group._guards(0.0, s_batch, modes, None)
+        guards = group.guards(0.0, s_batch, modes, None)
         for j, (g, s, m) in enumerate(zip(single, s_single, per_agent, strict=True)):
-            np.testing.assert_allclose(guards[j], g.guards(0.0, s, m[0], None), atol=1e-12)
+            np.testing.assert_allclose(guards[j], g.guards(0.0, s, m, None)[0], atol=1e-12)
 
 
 def test_goal_group_run_equals_the_per_agent_run_through_its_switches():
@@ -496,31 +496,26 @@ def test_goal_group_run_with_avoidance_and_re_aiming_equals_the_per_agent_run():
             )
 
 
-@pytest.mark.parametrize("name", ["paper_single_robot", "pvtol_hover", "cart_pendulum_upright"])
+@pytest.mark.parametrize("name", ["paper_single_robot", "knife_edge", "full_state"])
 def test_continuous_logs_evaluated_at_once_equal_the_per_sample_logs(name, monkeypatch):
     """A continuous run's logs of a batchable agent, all rows at once, against row by row."""
-    import nhpbc.simulation.simulator as simulator
+    import nhpbc.simulation.logs as logs
     from nhpbc.io import load_scenario
 
     scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     options = dataclasses.replace(scenario.options, duration=min(scenario.options.duration, 3.0))
-    team = _Team(scenario.agents, options, None, scenario.graph)
-    assert simulator._log_rows_batched(
-        team,
-        [
-            (
-                0.0,
-                team.initial_state(),
-                [
-                    a.controller.initial_mode(0.0, team.reduce(i, team.initial_state()))
-                    for i, a in enumerate(team.agents)
-                ],
-                [0] * len(team.agents),
-            )
-        ],
-    )  # at least one agent is evaluated at once
+    calls = []
+    original = logs._rows_at_once
+
+    def spy(*args):
+        rows = original(*args)
+        calls.append(rows is not None)
+        return rows
+
+    monkeypatch.setattr(logs, "_rows_at_once", spy)
     at_once = simulate(scenario.agents, options, graph=scenario.graph)
-    monkeypatch.setattr(simulator, "_log_rows_batched", lambda team, samples: {})
+    assert any(calls)  # at least one agent is evaluated at once
+    monkeypatch.setattr(logs, "_rows_at_once", lambda *args: None)
     per_row = simulate(scenario.agents, options, graph=scenario.graph)
     for agent, log in per_row.agents.items():
         other = at_once.agents[agent]

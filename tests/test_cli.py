@@ -132,7 +132,7 @@ def test_plot_never_simulates_and_redraws_every_figure(tmp_path, monkeypatch):
         raise AssertionError("plot ran a simulation")
 
     monkeypatch.setattr(nhpbc.simulation, "simulate", refuse)
-    for name in ("simulate", "_run_continuous", "_run_sampled", "_assemble"):
+    for name in ("simulate", "run_continuous", "run_sampled", "record_continuous"):
         monkeypatch.setattr(simulator, name, refuse)
     shutil.rmtree(out / "figures")
     for fmt in ("png", "svg", "pdf"):

@@ -27,10 +27,14 @@ def _states(scenario, rng):
         else:
             q = rng.uniform(-2, 2, agent.model.n)
         states.append(agent.model.reduce(q, rng.normal(0, 0.5, agent.model.n)))
-    team.modes = [
-        a.controller.initial_mode(0.0, s) for a, s in zip(scenario.agents, states, strict=True)
-    ]
     return team, states
+
+
+def _inputs(team, states):
+    """τ of every agent alone (one group per agent), each reading only its neighbours' z."""
+    groups = team.build_groups("never")
+    modes = [g.initial_modes(0.0, s) for g, s in zip(groups, states, strict=True)]
+    return [tau[0] for tau in team.inputs(groups, states, modes, 0.0)]
 
 
 def test_network_input_is_minus_the_gradient_of_V_c(valk):
@@ -61,11 +65,11 @@ def test_locality_non_neighbour_changes_nothing(valk):
     """D's neighbours are {E}: moving F leaves τ_D unchanged bit for bit (and changes τ_E)."""
     rng = np.random.default_rng(1)
     team, states = _states(valk, rng)
-    before = team.inputs(states)
+    before = _inputs(team, states)
     moved = list(states)
     F = valk.agents[2]
     moved[2] = F.model.reduce(states[2].q + 0.7, states[2].p_t - 0.3)
-    after = team.inputs(moved)
+    after = _inputs(team, moved)
     assert np.array_equal(before[0], after[0])
     assert not np.array_equal(before[1], after[1])
 

@@ -35,7 +35,7 @@ from scipy.linalg import null_space
 
 from ..checks import as_matrix, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
-from ..linalg import mtv, mv, quadratic, solve, transpose
+from ..linalg import dot, mtv, mv, quadratic, solve, transpose
 from ..models.model import ConstrainedModel, ReducedState
 from ..potentials.potential import Potential
 from ..potentials.repulsive_potential import RepulsionPotential
@@ -274,7 +274,7 @@ class IdaPbcController(Controller):
     def compute_energy_from_potential(self, state: ReducedState, V_d: Array) -> DesiredEnergy:
         """H_d for a given V_d [...] (team laws give their network potential's)."""
         w = self.desired_kinetic(state).w
-        return DesiredEnergy(0.5 * np.sum(state.p_t * w, axis=-1) + V_d, V_d)
+        return DesiredEnergy(0.5 * dot(state.p_t, w) + V_d, V_d)
 
     def compute_energy_rate(self, state: ReducedState, mode: Any = None) -> Array:
         """dH_d/dt of the desired loop: -w^T F̃ K_v F̃^T w (≤ 0) [...]."""

@@ -33,6 +33,7 @@ import numpy.typing as npt
 
 from ..checks import as_matrix, as_vector, check_positive, check_positive_definite
 from ..exceptions import ConfigurationError
+from ..linalg import mtv, mv, quadratic
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
 from ..potentials.potential import Potential, SumPotential
@@ -63,18 +64,14 @@ class PbscSwitching:
 
 
 class PbscMode(NamedTuple):
-    """Index of the current desired r and the time it was selected."""
+    """Index of the current desired r and the time it was selected, per member."""
 
-    step: int  #: position in r_sequence
-    since: float
-    potential: Potential
+    step: npt.NDArray[np.int64]  #: position in r_sequence [...]
+    since: Array  #: time the current r_d was selected [...] [s]
 
 
 class PbscController(IdaPbcController):
     """Reconstructed PBSC baseline (see module docstring)."""
-
-    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
-    batchable = False
 
     guard_names = ("stall_switch",)
 
@@ -144,42 +141,64 @@ class PbscController(IdaPbcController):
         )
 
     def initial_mode(self, t: float, state: ReducedState) -> PbscMode:
-        """Start with the first desired r."""
-        return PbscMode(0, t, self._potentials[0])
+        """Start with the first desired r, every member."""
+        batch = state.q.shape[:-1]
+        return PbscMode(np.zeros(batch, dtype=np.int64), np.full(batch, float(t)))
+
+    def _hold_terms(self, q: Array, mode: PbscMode | None) -> Array:
+        """R - r_d of each member's current r_d [..., p]."""
+        n_s = self.pcd_model.n_s
+        targets = np.asarray(self.r_sequence)  # [steps, p]
+        step = 0 if mode is None else mode.step
+        return q[..., n_s:] - targets[step]  # type: ignore[no-any-return]
+
+    def desired_potential_gradient(self, q: Array, mode: PbscMode | None = None) -> Array:
+        """∂φ/∂q + K_r (r - r_d) [..., n] for each member's r_d."""
+        gradient = self.navigation.compute_gradient(q)
+        gradient[..., self.pcd_model.n_s :] += mv(self.K_r, self._hold_terms(q, mode))
+        return gradient
+
+    def desired_potential_value(self, q: Array, mode: PbscMode | None = None) -> Array:
+        """φ(s) + ½ (r - r_d)ᵀ K_r (r - r_d) [...] for each member's r_d."""
+        return self.navigation.compute_value(q) + 0.5 * quadratic(
+            self.K_r, self._hold_terms(q, mode)
+        )
 
     def potential_for(self, mode: PbscMode | None) -> Potential:
-        """φ(s) + ½ (r - r_d)^T K_r (r - r_d) for the current r_d."""
-        return self._potentials[0] if mode is None else mode.potential
+        """φ(s) + ½ (r - r_d)^T K_r (r - r_d) for one agent's current r_d."""
+        return self._potentials[0 if mode is None else int(mode.step)]
 
     def compute_goal_error(self, q: Array) -> GoalError:
         """‖s - s*‖ (PBSC stabilises s only)."""
         return pcd_goal_error(self.pcd_model, self.goal_s, None, q)
 
-    def branch_code(self, mode: PbscMode) -> int:
-        """1 + index of the current r_d."""
+    def branch_code(self, mode: PbscMode) -> npt.NDArray[np.int64]:
+        """1 + index of the current r_d, per member."""
         return mode.step + 1
 
     def compute_guards(self, t: float, state: ReducedState, mode: PbscMode) -> Array:
-        """Positive when translation has stalled and the dwell time is over."""
+        """Positive when translation has stalled and the dwell time is over [..., 1]."""
         n_s = self.pcd_model.n_s
         n_free = n_s - self.model.k
-        D_s = state.S[:n_s, :n_free]
-        force = D_s.T @ self.navigation.compute_gradient(state.q)[:n_s]
+        D_s = state.S[..., :n_s, :n_free]
+        force = mtv(D_s, self.navigation.compute_gradient(state.q)[..., :n_s])
         sw = self.switching
-        return np.array(
-            [
-                min(
-                    t - mode.since - sw.dwell_time,
-                    sw.velocity_threshold - float(np.linalg.norm(state.nu[:n_free])),
-                    sw.gradient_threshold - float(np.linalg.norm(force)),
-                )
-            ]
+        guard = np.minimum(
+            np.minimum(
+                t - mode.since - sw.dwell_time,
+                sw.velocity_threshold - np.linalg.norm(state.nu[..., :n_free], axis=-1),
+            ),
+            sw.gradient_threshold - np.linalg.norm(force, axis=-1),
         )
+        return guard[..., None]  # type: ignore[no-any-return]
 
-    def transition(self, t: float, state: ReducedState, mode: PbscMode, guard: int) -> PbscMode:
-        """Move to the next desired r (cyclically)."""
-        index = (mode.step + 1) % len(self.r_sequence)
-        return PbscMode(index, t, self._potentials[index])
+    def transition(
+        self, t: float, state: ReducedState, mode: PbscMode, guard: int | npt.NDArray[np.int64]
+    ) -> PbscMode:
+        """Move to the next desired r (cyclically) where the guard fired (-1: stay)."""
+        fired = np.asarray(guard) == 0
+        step = np.where(fired, (mode.step + 1) % len(self.r_sequence), mode.step)
+        return PbscMode(step.astype(np.int64), np.where(fired, float(t), mode.since))
 
     def describe(self) -> str:
         """Short description."""

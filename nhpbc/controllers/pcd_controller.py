@@ -364,6 +364,8 @@ class PcdController(IdaPbcController):
         if mode is None:
             return [(STEER, None)]
         branch = mode.branch
+        if branch.ndim == 0:  # one agent
+            return [(int(branch), None)]
         present = [b for b in (STEER, HOLD, REAIM) if np.any(branch == b)]
         if len(present) == 1:
             return [(present[0], None)]

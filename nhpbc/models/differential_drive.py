@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from ..checks import check_positive
 from ..exceptions import ConfigurationError
+from ..linalg import matrix, vector
 from .model import Array, ReducedState
 from .rolling import RollingModel
 
@@ -61,6 +62,11 @@ class DifferentialDriveParameters:
             )
 
 
+def _over(constant: Array, batch: tuple[int, ...]) -> Array:
+    """A per-member constant [a, b] given the batch axes (a read-only view)."""
+    return np.broadcast_to(constant, batch + constant.shape[-2:]) if batch else constant
+
+
 class DifferentialDriveModel(RollingModel):
     """Differential-drive robot (see module docstring)."""
 
@@ -88,12 +94,16 @@ class DifferentialDriveModel(RollingModel):
         par = self.parameters
         theta = q[..., 2]
         c, s = np.cos(theta), np.sin(theta)
-        M = np.zeros(theta.shape + (3, 3), dtype=np.result_type(q, float))
-        M[..., 0, 0] = M[..., 1, 1] = par.mass
-        M[..., 2, 2] = par.inertia
-        M[..., 0, 2] = M[..., 2, 0] = -(self._md * s + self._me * c)
-        M[..., 1, 2] = M[..., 2, 1] = self._md * c - self._me * s
-        return M
+        m13, m23 = -(self._md * s + self._me * c), self._md * c - self._me * s
+        if np.iscomplexobj(q):  # complex-step derivatives
+            M = np.zeros(theta.shape + (3, 3), dtype=complex)
+            M[..., 0, 0] = M[..., 1, 1] = par.mass
+            M[..., 2, 2] = par.inertia
+            M[..., 0, 2] = M[..., 2, 0] = m13
+            M[..., 1, 2] = M[..., 2, 1] = m23
+            return M
+        m = par.mass
+        return matrix([[m, 0.0, m13], [0.0, m, m23], [m13, m23, par.inertia]])
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
         """∂M/∂q: only the θ column is non-zero."""
@@ -119,36 +129,29 @@ class DifferentialDriveModel(RollingModel):
         par = self.parameters
         m, md, me, inertia = par.mass, self._md, self._me, par.inertia
         b, R = par.half_track, par.wheel_radius
-        S = self.velocity_basis(q)
-        c, s = S[..., 0, 0], S[..., 1, 0]
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        batch = theta.shape
+        on = bool(batch) or np.ndim(m) > 0  # a batch axis (else plain numbers)
+        p0, p1 = p_t[..., 0], p_t[..., 1]
+        if not on:  # plain floats: cheaper entries for one agent
+            c, s, p0, p1 = float(c), float(s), float(p0), float(p1)
         det = m * inertia - me * me
-        v = (inertia * p_t[..., 0] + me * p_t[..., 1]) / det
-        w = (me * p_t[..., 0] + m * p_t[..., 1]) / det
-        batch = c.shape
-        M_t = np.empty(batch + (2, 2))
-        M_t[..., 0, 0], M_t[..., 0, 1], M_t[..., 1, 0], M_t[..., 1, 1] = m, -me, -me, inertia
-        F_t = np.empty(batch + (2, 2))
-        F_t[..., 0, 0] = F_t[..., 0, 1] = 1.0 / R
-        F_t[..., 1, 0] = b / R
-        F_t[..., 1, 1] = -b / R
-        nu = np.stack([v, w], axis=-1)
-        Y = np.zeros(batch + (2, 2))
-        Y[..., 0, 1] = md * w
-        Y[..., 1, 0] = -md * w
+        v = (inertia * p0 + me * p1) / det
+        w = (me * p0 + m * p1) / det
         m13, m23 = -(md * s + me * c), md * c - me * s
-        M = self.mass_matrix(q)
         zero = np.zeros(q.shape)
         return ReducedState(
             q=q,
             p_t=p_t,
-            S=S,
-            M=M,
-            M_t=M_t,
-            F_t=F_t,
-            nu=nu,
-            qdot=np.stack([c * v, s * v, w], axis=-1),
-            p=np.stack([v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia], axis=-1),
-            Y=Y,
+            S=matrix([[c, 0.0], [s, 0.0], [0.0, 1.0]], on),
+            M=matrix([[m, 0.0, m13], [0.0, m, m23], [m13, m23, inertia]], on),
+            M_t=_over(matrix([[m, -me], [-me, inertia]]), batch),
+            F_t=_over(matrix([[1.0 / R, 1.0 / R], [b / R, -b / R]]), batch),
+            nu=vector(v, w, batched=on),
+            qdot=vector(c * v, s * v, w, batched=on),
+            p=vector(v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia, batched=on),
+            Y=matrix([[0.0, md * w], [-md * w, 0.0]], on),
             dH_dq=zero,
             dV_dq=zero.copy(),
         )

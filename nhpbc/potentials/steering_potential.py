@@ -60,8 +60,14 @@ class SteeringPotential(Potential):
         hessian = self.shaping.compute_hessian(q)  # [..., n, n]
         # d/dq of g = Hess[:n_s, :]; V_dr = ½ v^T Q v with v = A_s^T g.
         gradient = mtv(hessian[..., :n_s, :], mv(A_s, weighted))
-        gradient = np.broadcast_to(gradient, g.shape[:-1] + (model.n,)).copy()
+        shape = g.shape[:-1] + (model.n,)
+        if gradient.shape != shape:  # a Hessian shared by the batch
+            gradient = np.broadcast_to(gradient, shape).copy()
         dA = model.constraint_matrix_s_jacobian(r)  # [..., n_s, k, p]
-        # Σ_a Σ_k g_a ∂A_s[a, k]/∂r_l (Q_r v_ω)_k.
-        gradient[..., n_s:] += np.einsum("...a,...akl,...k->...l", g, dA, weighted)
+        # Σ_a Σ_k g_a ∂A_s[a, k]/∂r_l (Q_r v_ω)_k, as two small products.
+        k, p = dA.shape[-2:]
+        gA = (g[..., None, :] @ dA.reshape(dA.shape[:-3] + (n_s, k * p))).reshape(
+            g.shape[:-1] + (k, p)
+        )
+        gradient[..., n_s:] += (weighted[..., None, :] @ gA)[..., 0, :]
         return gradient

@@ -152,6 +152,19 @@ class AgentGroup(ABC):
         """
         return modes, []
 
+    #: Names of the members' guards (one law per group).
+    guard_names: tuple[str, ...] = ()
+
+    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+        """Guard values of every member [N, len(guard_names)]; > 0 fires."""
+        return np.zeros((len(self), 0))
+
+    def apply(
+        self, t: float, state: Any, modes: Any, member: int, guard: int
+    ) -> tuple[Any, int, int]:
+        """Fire guard ``guard`` of member ``member`` only: (modes, branch before, after)."""
+        raise NotImplementedError(f"{type(self).__name__} has no guards")
+
     @abstractmethod
     def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
         """Branch code of each member's mode [N]."""
@@ -262,6 +275,7 @@ class PerAgentGroup(AgentGroup):
         )
         self._q = self.index_q[0]
         self._p = self.index_p[0]
+        self.guard_names = tuple(agent.controller.guard_names)
 
     def evaluate(self, x: Array) -> Any:
         """The agent's reduced state."""
@@ -304,11 +318,23 @@ class PerAgentGroup(AgentGroup):
             tau = self.controller.compute_input(state, modes[0])
         return np.asarray(tau, dtype=float)[None, :]
 
-    def guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
+    def _guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
         """The controller's guards (a team member's also see its neighbours' z)."""
         if self.cooperative:
             return self.controller.compute_guards(t, state, mode, self.neighbour_z(z))
         return self.controller.compute_guards(t, state, mode)
+
+    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+        """[1, G]: the controller's guards."""
+        return np.asarray(self._guards(t, state, modes[0], z), dtype=float).reshape(1, -1)
+
+    def apply(
+        self, t: float, state: Any, modes: Any, member: int, guard: int
+    ) -> tuple[Any, int, int]:
+        """The controller's transition on guard ``guard``."""
+        before = int(self.controller.branch_code(modes[0]))
+        modes = [self.controller.transition(t, state, modes[0], guard)]
+        return modes, before, int(self.controller.branch_code(modes[0]))
 
     def initial_modes(self, t: float, state: Any) -> Any:
         """[the controller's initial mode]."""
@@ -323,7 +349,7 @@ class PerAgentGroup(AgentGroup):
             return modes, []
         made = []
         for _ in range(MAX_INSTANT_TRANSITIONS):
-            firing = np.flatnonzero(self.guards(t, state, modes[0], z) > 0.0)
+            firing = np.flatnonzero(self._guards(t, state, modes[0], z) > 0.0)
             if firing.size == 0:
                 return modes, made
             guard = int(firing[0])
@@ -452,7 +478,8 @@ class FamilyGroup(AgentGroup):
             return self.controller.compute_team_input(state, modes, self._u)  # type: ignore[no-any-return]
         return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
 
-    def _guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+        """Every member's guards [N, G] (team members: with their network input)."""
         if self.cooperative:
             u = self._network_input(state, z)
             return self.controller.compute_team_guards(t, state, modes, u)  # type: ignore[no-any-return]
@@ -470,7 +497,7 @@ class FamilyGroup(AgentGroup):
             return modes, []
         made: list[tuple[int, str, int, int]] = []
         for _ in range(MAX_INSTANT_TRANSITIONS):
-            guards = self._guards(t, state, modes, z)
+            guards = self.guards(t, state, modes, z)
             firing = guards > 0.0
             if not np.any(firing):
                 made.sort(key=lambda event: event[0])  # member by member, stable
@@ -483,10 +510,20 @@ class FamilyGroup(AgentGroup):
                 made.append((j, self.guard_names[first[j]], int(before[j]), int(after[j])))
         raise RuntimeError(f"{self.names}: guards keep firing at t = {t}")
 
+    def apply(
+        self, t: float, state: Any, modes: Any, member: int, guard: int
+    ) -> tuple[Any, int, int]:
+        """Fire guard ``guard`` of member ``member`` only (the others get -1: stay)."""
+        chosen = np.full(len(self), -1, dtype=np.int64)
+        chosen[member] = guard
+        before = int(self.branch_codes(modes)[member])
+        modes = self.controller.transition(t, state, modes, chosen)
+        return modes, before, int(self.branch_codes(modes)[member])
+
     def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
         """Branch code of each member [N]."""
         codes = np.asarray(self.controller.branch_code(modes), dtype=np.int64)
-        return np.broadcast_to(codes, (len(self),))
+        return codes if codes.ndim else np.full(len(self), int(codes))
 
     def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
         """(H_d [N], V_d [N]) (team members: at the network input of the last inputs)."""

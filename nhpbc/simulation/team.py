@@ -1,0 +1,327 @@
+"""The agents of one run: packing, groups, sensing, and one Runge–Kutta step.
+
+A team's state vector packs every agent's ``(q_i, p̃_i)``. The agents are
+split into groups (:mod:`nhpbc.simulation.groups`): agents of one batchable
+family (:mod:`nhpbc.batching`) with one signature form a
+:class:`~nhpbc.simulation.groups.FamilyGroup`, stepped with the family's
+own methods over a batch axis; the rest are evaluated one by one. Both
+continuous and sampled runs evaluate the closed loop through these groups.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..exceptions import ConfigurationError
+from .groups import AgentGroup, FamilyGroup, PerAgentGroup
+from .options import BATCH_THRESHOLD, Agent, SimulationOptions
+
+Array = npt.NDArray[np.float64]
+
+
+class Team:
+    """The agents of a run: their states packed in one vector, their groups, their sensing."""
+
+    def __init__(
+        self,
+        agents: Sequence[Agent],
+        options: SimulationOptions,
+        avoidance: Any = None,
+        graph: Any = None,
+    ) -> None:
+        self.agents = list(agents)
+        self.avoidance = avoidance
+        self.graph = graph
+        # Closest approach per pair seen at true trajectory points: (distance, t).
+        self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
+        self.max_position = options.max_position
+        self.max_velocity = options.max_velocity
+        self.slices: list[tuple[slice, slice]] = []
+        offset = 0
+        for agent in self.agents:
+            n, r = agent.model.n, agent.model.n - agent.model.k
+            self.slices.append((slice(offset, offset + n), slice(offset + n, offset + n + r)))
+            offset += n + r
+        self.size = offset
+        self._sizes = [agent.model.n for agent in self.agents]
+        self.evaluations = 0
+        # Agents in a team (their controllers read neighbours' z).
+        self.cooperative = {
+            i
+            for i, agent in enumerate(self.agents)
+            if getattr(agent.controller, "cooperative", False)
+        }
+        names = {agent.name for agent in self.agents}
+        self.index = {agent.name: i for i, agent in enumerate(self.agents)}
+        for i in self.cooperative:
+            missing = set(self.agents[i].controller.neighbours) - names  # type: ignore[attr-defined]
+            if missing:
+                raise ConfigurationError(
+                    "graph",
+                    f"{self.agents[i].name}'s neighbours {sorted(missing)} are not in the run",
+                )
+
+    @property
+    def dim(self) -> int:
+        """ℓ, the size of the team's cooperative variables (0 without a team)."""
+        if self.graph is not None:
+            return int(self.graph.dim)
+        for i in sorted(self.cooperative):
+            agent = self.agents[i]
+            return int(agent.controller.compute_cooperative_variable(agent.q0).size)  # type: ignore[attr-defined]
+        return 0
+
+    # -- groups -------------------------------------------------
+
+    def build_groups(self, batch: str = "auto") -> list[AgentGroup]:
+        """The agents in groups: batched where allowed (``batch``), else one per agent.
+
+        Agents whose model and law are written over a batch axis
+        (:mod:`nhpbc.batching`) are grouped by (model class, law class,
+        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; arms and
+        underactuated agents that do not react to avoidance go to their own
+        groups. Groups are ordered by their first member; every agent is in
+        exactly one.
+        """
+        from .arm_group import ArmGroup
+        from .underactuated_group import UnderactuatedGroup
+
+        offsets = [sq.start for sq, _ in self.slices]
+        kinds: dict[tuple[Any, ...], list[int]] = {}
+        if batch != "never":
+            for i, agent in enumerate(self.agents):
+                key = _family_key(agent, i in self.cooperative)
+                if key is not None:
+                    pass
+                elif ArmGroup.accepts(agent) and not self._reacts(i):
+                    key = (ArmGroup, agent.model.n)
+                elif UnderactuatedGroup.accepts(agent) and not self._reacts(i):
+                    key = (UnderactuatedGroup, (type(agent.model), agent.model.n))
+                else:
+                    continue
+                kinds.setdefault(key, []).append(i)
+        smallest = 1 if batch == "always" else BATCH_THRESHOLD
+        grouped: dict[int, AgentGroup] = {}
+        batched: set[int] = set()
+        for key, members in kinds.items():
+            if len(members) < smallest:
+                continue
+            kind = key[0]
+            group = kind(
+                [self.agents[i] for i in members],
+                members,
+                [offsets[i] for i in members],
+                self.index,
+                self.dim,
+            )
+            if kind is FamilyGroup and not _probe(group, self):
+                continue  # a law that does not evaluate over a batch: one by one
+            if self.avoidance is not None:
+                group.attach_avoidance(self.avoidance)
+            grouped[members[0]] = group
+            if len(members) > 1:
+                # Read from the avoidance layer's arrays, not from per-agent writes.
+                batched.update(members)
+            else:
+                grouped[members[0]] = group
+        groups: list[AgentGroup] = []
+        placed: set[int] = set()
+        for group in grouped.values():
+            placed.update(group.members.tolist())
+        for i, agent in enumerate(self.agents):
+            if i in grouped:
+                groups.append(grouped[i])
+            elif i not in placed:
+                groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
+        self.batched = batched
+        return groups
+
+    def _reacts(self, i: int) -> bool:
+        """Agent i's controller reacts to the sensed repulsion."""
+        return self.avoidance is not None and self.avoidance.repulsions[i] is not None
+
+    def first_diverged(self, groups: list[AgentGroup], states: list[Any]) -> int | None:
+        """Team index of the first agent whose state is non-finite or out of bounds."""
+        worst: int | None = None
+        for group, state in zip(groups, states, strict=True):
+            q = group.positions(state)
+            _, nu = group.velocities(state)
+            bad = ~(
+                np.all(np.isfinite(q), axis=1)
+                & np.all(np.isfinite(nu), axis=1)
+                & (np.max(np.abs(q), axis=1) <= self.max_position)
+                & (np.max(np.abs(nu), axis=1, initial=0.0) <= self.max_velocity)
+            )
+            if np.any(bad):
+                first = int(group.members[np.flatnonzero(bad)[0]])
+                worst = first if worst is None else min(worst, first)
+        return worst
+
+    def cooperative_array(self, groups: list[AgentGroup], states: list[Any]) -> Array | None:
+        """Every agent's z [N, ℓ] (NaN rows for agents without one); None without a team."""
+        if not self.cooperative:
+            return None
+        z = np.full((len(self.agents), self.dim), np.nan)
+        for group, state in zip(groups, states, strict=True):
+            if group.cooperative:
+                z[group.members] = group.cooperative_variables(state)
+        return z
+
+    def sense_groups(
+        self, groups: list[AgentGroup], states: list[Any], t: float | None, margin: float
+    ) -> None:
+        """Sense distances at the groups' states (with ``t``: a point of the trajectory).
+
+        ``margin`` senses that much beyond the fields' reach (for the logs; the
+        repulsion is the same).
+        """
+        if self.avoidance is None:
+            return
+        from ..collision.avoidance import AgentRows
+
+        sizes = self._sizes
+        width = max(sizes)
+        q_rows = np.zeros((len(self.agents), width))
+        qdot_rows = np.zeros((len(self.agents), width))
+        for group, state in zip(groups, states, strict=True):  # one block per group
+            qdot, _ = group.velocities(state)
+            q_rows[group.members, : group.n] = group.positions(state)
+            qdot_rows[group.members, : group.n] = qdot
+        self.avoidance.update(
+            AgentRows(q_rows, sizes), AgentRows(qdot_rows, sizes), margin, skip=self.batched
+        )
+        if t is None:
+            return  # a Runge-Kutta stage or a solver's trial point, not the trajectory
+        for c in self.avoidance.contacts:
+            best = self.pair_minimum.get((c.a, c.b))
+            if best is None or c.distance < best[0]:
+                self.pair_minimum[(c.a, c.b)] = (c.distance, t)
+
+    def inputs(
+        self, groups: list[AgentGroup], states: list[Any], modes: list[Any], t: float
+    ) -> list[Array]:
+        """τ of every group at its state: team members read their neighbours' z only.
+
+        With avoidance the distances are sensed first (not a point of the
+        trajectory: no closest approach is kept).
+        """
+        z = self.cooperative_array(groups, states)
+        if self.avoidance is not None:
+            self.sense_groups(groups, states, None, 0.0)
+        return [
+            group.inputs(state, modes[g], z, t)
+            for g, (group, state) in enumerate(zip(groups, states, strict=True))
+        ]
+
+    def closed_loop(self, groups: list[AgentGroup], modes: list[Any], t: float, x: Array) -> Array:
+        """Team ẋ of the closed loop at (t, x) with the groups in ``modes``."""
+        states = [group.evaluate(x) for group in groups]
+        return self.derivative(groups, states, self.inputs(groups, states, modes, t))
+
+    def derivative(self, groups: list[AgentGroup], states: list[Any], taus: list[Array]) -> Array:
+        """Team ẋ from the groups' states under the held inputs."""
+        self.evaluations += 1
+        dx = np.empty(self.size)
+        for group, state, tau in zip(groups, states, taus, strict=True):
+            qdot, p_t_dot = group.dynamics(state, tau)
+            group.write(dx, qdot, p_t_dot)
+        return dx
+
+    def rk4(
+        self,
+        groups: list[AgentGroup],
+        x: Array,
+        states: list[Any],
+        taus: list[Array],
+        h: float,
+        substeps: int,
+    ) -> Array:
+        """Classical Runge–Kutta over one sample period with τ held."""
+
+        def at(xx: Array) -> list[Any]:
+            return [group.evaluate(xx) for group in groups]
+
+        for substep in range(substeps):
+            k1 = self.derivative(groups, states if substep == 0 else at(x), taus)
+            k2 = self.derivative(groups, at(x + 0.5 * h * k1), taus)
+            k3 = self.derivative(groups, at(x + 0.5 * h * k2), taus)
+            k4 = self.derivative(groups, at(x + h * k3), taus)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return x
+
+    def initial_state(self) -> Array:
+        """The team state at t = 0: every agent's q0 and p̃0 = M̃(q0) ν0."""
+        x = np.zeros(self.size)
+        for agent, (sq, sp) in zip(self.agents, self.slices, strict=True):
+            x[sq] = agent.q0
+            x[sp] = agent.model.reduced_momentum(agent.q0, agent.nu0)
+        return x
+
+    def reduce(self, i: int, x: Array) -> Any:
+        """Agent i's reduced state at the team state ``x`` (its own model, one agent)."""
+        sq, sp = self.slices[i]
+        return self.agents[i].model.reduce(x[sq], x[sp])
+
+    def bound_excess(self, groups: list[AgentGroup], states: list[Any]) -> float:
+        """Largest of max|q|/max_position - 1 and max|ν|/max_velocity - 1 over the team."""
+        worst = -1.0
+        for group, state in zip(groups, states, strict=True):
+            _, nu = group.velocities(state)
+            worst = max(
+                worst,
+                float(np.max(np.abs(group.positions(state)))) / self.max_position - 1.0,
+                float(np.max(np.abs(nu), initial=0.0)) / self.max_velocity - 1.0,
+            )
+        return worst
+
+
+def _family_key(agent: Agent, cooperative: bool) -> tuple[Any, ...] | None:
+    """(FamilyGroup, classes, signature) of an agent whose model and law batch; None otherwise."""
+    from ..batching import batchable, signature
+
+    model, controller = agent.model, agent.controller
+    if not (batchable(model) and batchable(controller)):
+        return None
+    if cooperative != bool(getattr(controller, "cooperative", False)):
+        return None
+    return (FamilyGroup, type(model), type(controller), signature((model, controller)))
+
+
+def _probe(group: FamilyGroup, team: Team) -> bool:
+    """The group's stacked law gives each member's own τ at the start (to round-off).
+
+    A subclass that overrides a method with code for one agent only would
+    silently mix the members up; such a group is stepped one agent at a
+    time instead.
+    """
+    x = team.initial_state()
+    try:
+        state = group.evaluate(x)
+        z = None
+        if group.cooperative:
+            z = np.full((len(team.agents), team.dim), np.nan)
+            z[group.members] = group.cooperative_variables(state)
+            for i in team.cooperative:
+                if i not in set(group.members.tolist()):
+                    agent = team.agents[i]
+                    z[i] = agent.controller.compute_cooperative_variable(agent.q0)  # type: ignore[attr-defined]
+        modes = group.initial_modes(0.0, state)
+        tau = np.asarray(group.inputs(state, modes, z, 0.0))
+    except Exception:  # noqa: BLE001 - any failure means: not batchable
+        return False
+    u = group._u
+    for j, agent in enumerate(group.agents):
+        member = agent.model.reduce(agent.q0, x[group.index_p[j]])
+        mode = agent.controller.initial_mode(0.0, member)
+        if u is not None:
+            own = agent.controller.compute_team_input(member, mode, u[j])  # type: ignore[attr-defined]
+        else:
+            own = agent.controller.compute_input(member, mode)
+        scale = 1.0 + float(np.max(np.abs(own)))
+        if tau.shape[0] != len(group) or not np.all(np.abs(tau[j] - own) <= 1e-9 * scale):
+            return False
+    return True
