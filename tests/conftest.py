@@ -34,3 +34,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         terminalreporter.section("nhpbc measurements")
         for line in REPORT:
             terminalreporter.write_line(line)
+
+
+# tests/reference/nhpbc_ref is the frozen reference package, not tests
+# (tests/reference/README.md): never collect anything in it.
+collect_ignore = ["reference/nhpbc_ref"]

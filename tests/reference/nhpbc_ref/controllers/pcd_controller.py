@@ -1,0 +1,450 @@
+r"""The proposed controller: IDA-PBC + PCD with the non-smooth potential.
+
+Paper §4 (docs/theory.md §3–4). For a model in the PCD class, with block-diagonal
+``M_d = blockdiag(M_ds, M_dr)``, ``J = blockdiag(J_s, J_r)`` and damping
+that is block diagonal in the reduced coordinates, the law of
+:class:`~nhpbc.controllers.IdaPbcController` is used with
+
+- ``V_ds = ½ (s - s*)^T Q_s (s - s*)`` (paper eq. Vds), and
+- branch 1: ``V_dr = ½ v_ω^T Q_r v_ω`` with ``v_ω = A_s^T ∂V_ds/∂s``;
+  branch 2, once ``‖s - s*‖ < s^d`` and ``‖ṡ‖ < ṡ^d``:
+  ``V_dr = ½ (r - r*)^T Q_r* (r - r*)`` (paper eq. V_dr_branch).
+
+With no orientation goal (``r* = None``, "θ free") the law stays in branch 1.
+The full gradient ∂V_d/∂q is used (the paper's "orthogonality" holds only
+when D_s^T Hess(V_ds) A_s = 0).
+
+Stalls. Branch 1 has spurious equilibria where the free directions are
+orthogonal to g = ∂V_ds/∂s ≠ 0 (docs/theory.md §6.1); the paper's proof misses them.
+The optional *re-aim* remedy (:class:`StallEscape`, off by default) adds a
+third mode: when the robot is at rest, away from the goal and abeam of g, the
+desired potential becomes ``V_d = ½ (r - r_a)^T Q_a (r - r_a)`` where ``r_a``
+minimises ``‖A_s(r)^T ĝ‖² / ‖A_s(r)‖²`` (free directions along g). V_ds is
+left out in this mode, so s stays where it stopped (only damping acts on
+it) and ``r_a`` stays valid while r turns. Once aligned and slow, the law
+returns to branch 1, whose s-force now drives the robot along the line to
+the goal. H_d may jump at these switches, as at any branch change; inside
+each mode it does not rise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import minimize
+
+from ..checks import as_matrix, as_vector, check_positive, check_positive_definite, check_skew
+from ..exceptions import ConfigurationError
+from ..models.model import ReducedState
+from ..models.pcd_model import PcdModel
+from ..potentials.potential import Potential, SumPotential
+from ..potentials.quadratic_potential import QuadraticPotential
+from ..potentials.steering_potential import SteeringPotential
+from .controller import Array, GoalError
+from .ida_pbc import IdaPbcController
+
+#: Branch codes written to logs.
+STEER, HOLD, REAIM = 1, 2, 3
+
+
+@dataclass(frozen=True)
+class BranchSwitch:
+    """Switch from branch 1 to branch 2 (paper: stopping criteria s^d, ṡ^d).
+
+    Attributes:
+        position_threshold: s^d, on ‖s - s*‖ [m].
+        velocity_threshold: ṡ^d, on ‖ṡ‖ [m/s].
+    """
+
+    position_threshold: float = 0.01
+    velocity_threshold: float = 0.01
+
+    def __post_init__(self) -> None:
+        check_positive(self.position_threshold, "switch.position_threshold")
+        check_positive(self.velocity_threshold, "switch.velocity_threshold")
+
+
+@dataclass(frozen=True)
+class StallEscape:
+    """The re-aim remedy for the spurious equilibria of branch 1.
+
+    Attributes:
+        velocity_threshold: ‖ν‖ below which the robot counts as at rest.
+        abeam_threshold: |cos| of the angle between the free directions and
+            g below which the robot counts as abeam.
+        aligned_threshold: |cos| above which re-aiming may end.
+        rate_threshold: ‖ṙ‖ below which re-aiming may end [rad/s].
+        min_distance: ‖s - s*‖ above which a rest counts as a stall [m].
+        weight: Q_a [p, p] of the re-aim potential (scalar = multiple of I).
+    """
+
+    velocity_threshold: float = 1e-3
+    abeam_threshold: float = 0.05
+    aligned_threshold: float = 0.999
+    rate_threshold: float = 0.05
+    min_distance: float = 0.02
+    weight: float | list[float] | list[list[float]] = 1.0
+
+    def __post_init__(self) -> None:
+        check_positive(self.velocity_threshold, "stall_escape.velocity_threshold")
+        check_positive(self.abeam_threshold, "stall_escape.abeam_threshold")
+        check_positive(self.min_distance, "stall_escape.min_distance")
+        check_positive(self.rate_threshold, "stall_escape.rate_threshold")
+        if not self.abeam_threshold < self.aligned_threshold < 1.0:
+            raise ConfigurationError(
+                "stall_escape.aligned_threshold",
+                "must lie between abeam_threshold and 1",
+                "e.g. abeam_threshold 0.05, aligned_threshold 0.999",
+            )
+
+
+def wrap(angle: Array) -> Array:
+    """Angles wrapped to [-π, π)."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class PcdMode(NamedTuple):
+    """Mode of the proposed controller."""
+
+    branch: int  #: STEER (1), HOLD (2) or REAIM (3)
+    potential: Potential  #: V_d in this mode
+    aim: Array | None = None  #: r_a, the heading being re-aimed to (REAIM only)
+
+
+def _block_diagonal(upper: Array, lower: Array) -> Array:
+    a, b = upper.shape[0], lower.shape[0]
+    out = np.zeros((a + b, a + b))
+    out[:a, :a] = upper
+    out[a:, a:] = lower
+    return out
+
+
+def pcd_goal_error(model: PcdModel, goal_s: Array, goal_r: Array | None, q: Array) -> GoalError:
+    """‖s - s*‖ and, with an orientation goal, max |wrap(r - r*)|."""
+    n_s = model.n_s
+    position = float(np.linalg.norm(q[:n_s] - goal_s))
+    if goal_r is None:
+        return GoalError(position, None, None)
+    wrapped = (q[n_s:] - goal_r + np.pi) % (2.0 * np.pi) - np.pi
+    return GoalError(position, float(np.max(np.abs(wrapped))), None)
+
+
+def check_block_damping(controller: IdaPbcController, field: str, samples: int = 8) -> None:
+    """Raise unless F̃ K_v F̃^T is block diagonal in (ν_s, ṙ) (docs/theory.md §3).
+
+    The PCD split of the closed loop into an s-system and an r-system needs
+    damping that does not couple them (for a differential drive: equal wheel
+    damping).
+    """
+    model = controller.model
+    n_r = int(model.n_r)  # type: ignore[attr-defined]
+    n_free = model.n - model.k - n_r
+    rng = np.random.default_rng(1)
+    for _ in range(samples):
+        q = rng.uniform(-np.pi, np.pi, model.n)
+        state = model.reduce(q, np.zeros(model.n - model.k))
+        B = controller.reduced_damping(state)
+        coupling = float(np.max(np.abs(B[:n_free, n_free:])))
+        if coupling > 1e-9 * max(1.0, float(np.max(np.abs(B)))):
+            raise ConfigurationError(
+                field,
+                f"damping couples the s and r subsystems (|off-diagonal block| {coupling:.3g})",
+                "PCD needs F̃ K_v F̃^T block diagonal: use equal wheel damping or reduced_damping",
+            )
+
+
+def gyroscopic_interconnection(
+    model: PcdModel, base: Array, repulsion: Potential, gain: float, reference: float
+) -> Callable[[ReducedState], Array]:
+    r"""J(q) = J₀ + γ σ(q) E: a skew coupling of forward speed and turn rate near others.
+
+    Pure APF has equilibria where fields balance — two robots head-on stop
+    facing each other, with g along both headings, so the steering term has
+    nothing to turn them with. A gyroscopic force breaks that without
+    breaking passivity: with w = M_d⁻¹ p̃ = (v, ω) and
+    E = [[0, -1], [1, 0]], the term J w adds γ σ v to the torque and
+    -γ σ ω to the forward force, and wᵀ (γ σ E) w = 0, so dH_d/dt is
+    unchanged. A robot that drives into another's field turns left, as two
+    ships keeping to the right; σ = min(1, U_i / U_ref) switches it on with
+    the sensed repulsion U_i (U_ref: the field's value at half its influence
+    distance). The idea of gyroscopic collision avoidance is Chang, Shadden,
+    Marsden & Olfati-Saber (CDC 2003).
+
+    Only for one free direction and one r (a wheeled base): n - k = 2.
+    """
+    if model.n - model.k != 2 or model.n_r != 1:
+        raise ConfigurationError(
+            "avoidance.gyroscopic",
+            "needs one forward speed and one turn rate (a wheeled base)",
+            "set gyroscopic to 0 for this agent",
+        )
+    E = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+    def interconnection(state: ReducedState) -> Array:
+        sigma = min(1.0, repulsion.compute_value(state.q) / reference)
+        return base + (gain * sigma) * E
+
+    # What a batched evaluation of the same law needs (nhpbc.simulation.batch).
+    interconnection.gain = gain  # type: ignore[attr-defined]
+    interconnection.reference = reference  # type: ignore[attr-defined]
+    interconnection.base = base  # type: ignore[attr-defined]
+    return interconnection
+
+
+class PcdController(IdaPbcController):
+    """Proposed IDA-PBC + PCD law with the paper's non-smooth potential."""
+
+    #: A wheeled law: accepts the gyroscopic term and the rotated steering field.
+    wheeled_avoidance = True
+
+    guard_names = ("branch_switch", "stall", "aligned")
+
+    def __init__(
+        self,
+        model: PcdModel,
+        goal_s: npt.ArrayLike,
+        Q_s: npt.ArrayLike,
+        Q_r: npt.ArrayLike,
+        goal_r: npt.ArrayLike | None = None,
+        Q_r_goal: npt.ArrayLike | None = None,
+        M_ds: npt.ArrayLike | None = None,
+        M_dr: npt.ArrayLike | None = None,
+        damping: npt.ArrayLike | None = None,
+        reduced_damping: npt.ArrayLike | None = None,
+        J_s: npt.ArrayLike | None = None,
+        J_r: npt.ArrayLike | None = None,
+        switch: BranchSwitch | None = None,
+        stall_escape: StallEscape | None = None,
+        field: str = "controller",
+        model_field: str = "model",
+    ) -> None:
+        """Build the law.
+
+        Args:
+            model: a model in the PCD class (checked; raises NotInPcdClass).
+            goal_s: s* [n - p].
+            Q_s: weight of V_ds [n - p, n - p], positive definite.
+            Q_r: weight of the steering branch [k, k], positive definite.
+            goal_r: r* [p], or None for a free orientation (branch 1 only).
+            Q_r_goal: weight of branch 2 [p, p]; required with ``goal_r``.
+            M_ds: M_ds [n - p - k, n - p - k]; default the reduced inertia block.
+            M_dr: M_dr [p, p]; default the inertia block M_r.
+            damping: K_v [m, m]; F̃ K_v F̃^T must be block diagonal.
+            reduced_damping: B = blockdiag(B_s, B_r) [n - k, n - k] instead of K_v.
+            J_s: skew block of J for ν_s; default zero.
+            J_r: skew block of J for ṙ; default zero.
+            switch: branch-switch thresholds.
+            stall_escape: enable the re-aim remedy; None disables it.
+            field: prefix of error messages (the YAML path of this controller).
+            model_field: name of the model in error messages.
+        """
+        model.check_pcd_class(field=model_field)
+        n_s, n_r, k = model.n_s, model.n_r, model.k
+        n_free = n_s - k
+        self.goal_s = as_vector(goal_s, n_s, f"{field}.goal.s")
+        self.goal_r = None if goal_r is None else as_vector(goal_r, n_r, f"{field}.goal.r")
+        self.Q_s = check_positive_definite(as_matrix(Q_s, n_s, f"{field}.Q_s"), f"{field}.Q_s")
+        self.Q_r = check_positive_definite(as_matrix(Q_r, k, f"{field}.Q_r"), f"{field}.Q_r")
+        # Q_r weighs v_ω = A_sᵀ g (a force), Q_r_goal weighs r - r* (an angle):
+        # different units, so branch 2 gets its own weight, never a silent copy.
+        self.Q_r_goal: Array | None = None
+        if self.goal_r is not None:
+            if Q_r_goal is None:
+                raise ConfigurationError(
+                    f"{field}.Q_r_goal",
+                    "required when goal.r is set (the weight of branch 2)",
+                    "add Q_r_goal, e.g. 2.0",
+                )
+            self.Q_r_goal = check_positive_definite(
+                as_matrix(Q_r_goal, n_r, f"{field}.Q_r_goal"), f"{field}.Q_r_goal"
+            )
+        q_ref = np.zeros(model.n)
+        S_ref = model.velocity_basis(q_ref)
+        M_t_ref = S_ref.T @ model.mass_matrix(q_ref) @ S_ref
+        M_ds_m = (
+            M_t_ref[:n_free, :n_free] if M_ds is None else as_matrix(M_ds, n_free, f"{field}.M_ds")
+        )
+        M_dr_m = (
+            M_t_ref[n_free:, n_free:] if M_dr is None else as_matrix(M_dr, n_r, f"{field}.M_dr")
+        )
+        check_positive_definite(M_ds_m, f"{field}.M_ds")
+        check_positive_definite(M_dr_m, f"{field}.M_dr")
+        J_s_m = (
+            np.zeros((n_free, n_free)) if J_s is None else as_matrix(J_s, n_free, f"{field}.J_s")
+        )
+        J_r_m = np.zeros((n_r, n_r)) if J_r is None else as_matrix(J_r, n_r, f"{field}.J_r")
+        check_skew(J_s_m, f"{field}.J_s")
+        check_skew(J_r_m, f"{field}.J_r")
+        self.switch = switch or BranchSwitch()
+        self.stall_escape = stall_escape
+        if stall_escape is not None:
+            self.Q_aim = check_positive_definite(
+                as_matrix(stall_escape.weight, n_r, f"{field}.stall_escape.weight"),
+                f"{field}.stall_escape.weight",
+            )
+        self.field = field
+        V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
+        super().__init__(
+            model,
+            SumPotential([V_ds, SteeringPotential(model, V_ds, self.Q_r)]),
+            _block_diagonal(M_ds_m, M_dr_m),
+            damping=damping,
+            reduced_damping=reduced_damping,
+            interconnection=_block_diagonal(J_s_m, J_r_m),
+        )
+        check_block_damping(
+            self, f"{field}.K_v" if damping is not None else f"{field}.reduced_damping"
+        )
+        self.pcd_model: PcdModel = model
+        self._build_branches(V_ds)
+
+    def _build_branches(self, shaping: Potential, steered: Potential | None = None) -> None:
+        """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold.
+
+        ``steered`` is the potential whose s-gradient g the steering term
+        aligns with (default ``shaping``; with avoidance, V_ds + U_s).
+        """
+        model = self.pcd_model
+        steered = shaping if steered is None else steered
+        self.shaping = steered
+        self.potential = SumPotential([shaping, SteeringPotential(model, steered, self.Q_r)])
+        self._hold: Potential | None = None
+        if self.goal_r is not None and self.Q_r_goal is not None:
+            hold_r = QuadraticPotential(
+                self.Q_r_goal, self.goal_r, range(model.n_s, model.n), model.n
+            )
+            self._hold = SumPotential([shaping, hold_r])
+
+    def attach_repulsion(
+        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
+    ) -> None:
+        """Put the sensed repulsion into V_ds, so that g includes it (THEORY §9).
+
+        The steering term then turns the heading away from the other agent
+        (v_ω = A_sᵀ g) while D_sᵀ g slows the robot along its free direction;
+        the re-aim branch feels it too. With ``gyroscopic`` > 0 a skew
+        interconnection also turns a robot that drives into a field
+        (:func:`gyroscopic_interconnection`).
+        """
+        self.repulsion_term = repulsion
+        V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
+        # The full field acts on the translation; the steering term sees its
+        # saturated form U_s (RepulsivePotential.compute_steering_terms).
+        steering = getattr(repulsion, "steering", repulsion)
+        self._build_branches(SumPotential([V_ds, repulsion]), SumPotential([V_ds, steering]))
+        if gyroscopic:
+            base = self.J.copy()
+            self._J_function = gyroscopic_interconnection(
+                self.pcd_model, base, repulsion, gyroscopic, reference
+            )
+
+    # -- hybrid structure ----------------------------------------------------
+
+    def initial_mode(self, t: float, state: ReducedState) -> PcdMode:
+        """Start in branch 1."""
+        return PcdMode(STEER, self.potential)
+
+    def potential_for(self, mode: PcdMode | None) -> Potential:
+        """V_d of the current branch."""
+        return self.potential if mode is None else mode.potential
+
+    def branch_code(self, mode: PcdMode) -> int:
+        """1, 2 or 3 (re-aim)."""
+        return mode.branch
+
+    def compute_goal_error(self, q: Array) -> GoalError:
+        """‖s - s*‖ and, with an orientation goal, |r - r*|."""
+        return pcd_goal_error(self.pcd_model, self.goal_s, self.goal_r, q)
+
+    def _alignment(self, state: ReducedState) -> tuple[float, Array]:
+        """|cos| of the angle between the free directions D_s and g, and g."""
+        n_s = self.pcd_model.n_s
+        g = self.shaping.compute_gradient(state.q)[:n_s]
+        D_s = state.S[:n_s, : n_s - self.model.k]
+        norm_g = float(np.linalg.norm(g))
+        if norm_g == 0.0:
+            return 1.0, g
+        return float(np.linalg.norm(D_s.T @ g) / (np.linalg.norm(D_s, 2) * norm_g)), g
+
+    def compute_guards(self, t: float, state: ReducedState, mode: PcdMode) -> Array:
+        """Guard 0: branch 1 → 2; guard 1: stall (→ re-aim); guard 2: aligned (→ 1)."""
+        n_s = self.pcd_model.n_s
+        distance = float(np.linalg.norm(state.q[:n_s] - self.goal_s))
+        guards = np.full(3, -1.0)
+        if mode.branch != HOLD and self._hold is not None:
+            speed = float(np.linalg.norm(state.qdot[:n_s]))
+            guards[0] = min(
+                self.switch.position_threshold - distance, self.switch.velocity_threshold - speed
+            )
+        escape = self.stall_escape
+        if escape is not None and mode.branch in (STEER, REAIM):
+            cosine, _ = self._alignment(state)
+            if mode.branch == STEER:
+                guards[1] = min(
+                    escape.velocity_threshold - float(np.linalg.norm(state.nu)),
+                    escape.abeam_threshold - cosine,
+                    distance - escape.min_distance,
+                )
+            else:
+                rate = float(np.linalg.norm(state.qdot[n_s:]))
+                # Back to branch 1 once aligned with g, or once the heading has
+                # settled at its aim r_a: g may have changed since r_a was chosen
+                # (another robot's field came and went), and r_a then no longer
+                # aligns exactly; waiting for 0.999 would hold the robot forever.
+                settled = -1.0
+                if mode.aim is not None:
+                    settled = 1e-3 - float(np.max(np.abs(wrap(state.q[n_s:] - mode.aim))))
+                guards[2] = min(
+                    max(cosine - escape.aligned_threshold, settled),
+                    escape.rate_threshold - rate,
+                )
+        return guards
+
+    def transition(self, t: float, state: ReducedState, mode: PcdMode, guard: int) -> PcdMode:
+        """Enter branch 2, start re-aiming, or return to branch 1."""
+        if guard == 0:
+            assert self._hold is not None
+            return PcdMode(HOLD, self._hold)
+        if guard == 1:
+            r_aim = self._aim(state)
+            aim = QuadraticPotential(
+                self.Q_aim, r_aim, range(self.pcd_model.n_s, self.model.n), self.model.n
+            )
+            if getattr(self, "repulsion_term", None) is not None:
+                return PcdMode(REAIM, SumPotential([aim, self.repulsion_term]), r_aim)
+            return PcdMode(REAIM, aim, r_aim)
+        return PcdMode(STEER, self.potential)
+
+    def _aim(self, state: ReducedState) -> Array:
+        """r_a: the r nearest to the current one whose free directions line up with g."""
+        model = self.pcd_model
+        _, g = self._alignment(state)
+        g_hat = g / np.linalg.norm(g)
+        r0 = state.q[model.n_s :]
+
+        def misalignment(r: Array) -> float:
+            A_s = model.constraint_matrix_s(r)
+            return float(np.sum((A_s.T @ g_hat) ** 2) / np.sum(A_s**2))
+
+        # The current r is a critical point (abeam): start on both sides of it.
+        candidates = []
+        for i in range(model.n_r):
+            for sign in (-1.0, 1.0):
+                start = r0.copy()
+                start[i] += sign * np.pi / 2
+                result = minimize(misalignment, start, method="BFGS", options={"gtol": 1e-10})
+                candidates.append(
+                    (round(result.fun, 8), float(np.linalg.norm(result.x - r0)), result.x)
+                )
+        candidates.sort(key=lambda item: (item[0], item[1]))
+        return np.asarray(candidates[0][2], dtype=float)
+
+    def describe(self) -> str:
+        """Short description."""
+        goal = "free" if self.goal_r is None else "goal"
+        escape = ", stall_escape" if self.stall_escape else ""
+        return f"pcd_ida_pbc(orientation {goal}{escape})"

@@ -1,0 +1,189 @@
+"""YAML reading and pydantic error translation for scenario files.
+
+A key given twice is an error (PyYAML silently keeps the last one), and the
+first pydantic error becomes one :class:`~nhpbc.exceptions.ConfigurationError`
+whose field is a YAML path such as ``agents[0].controller.Q_s``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from ..exceptions import ConfigurationError, NotFound
+
+#: Discriminator tags pydantic inserts in error paths (model and controller types).
+DISCRIMINATOR_TAGS = (
+    "differential_drive",
+    "knife_edge",
+    "urdf",
+    "urdf_wheeled",
+    "pvtol",
+    "pvtol_ida_pbc",
+    "cart_pendulum",
+    "cart_pendulum_ida_pbc",
+    "point_mass",
+    "passive",
+    "pcd_ida_pbc",
+    "pbsc",
+    "ida_pbc",
+)
+
+
+#: libyaml's parser when PyYAML was built with it (several times faster on
+#: large teams), else the pure-Python one; both report line and column.
+_SafeLoader: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class UniqueKeyLoader(_SafeLoader):  # type: ignore[misc, valid-type]
+    """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        """Build a mapping, refusing duplicate keys."""
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # '<<: *anchor' may be overridden by later keys
+            key = self.construct_object(key_node, deep=True)  # type: ignore[no-untyped-call]
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:
+                continue  # unhashable key: the base class reports it
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"duplicate key '{key}'",
+                    key_node.start_mark,
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
+#: Labels pydantic puts in an error path for the members of a plain union.
+_UNION_MEMBERS = {
+    "float": "a number",
+    "list[float]": "a list of numbers (the diagonal)",
+    "list[list[float]]": "a list of rows (the full matrix)",
+    "bool": "true/false",
+    "StallEscapeSpec": "a mapping of its settings",
+}
+
+
+def _yaml_path(loc: tuple[int | str, ...], root: bool = False) -> tuple[str, str | None]:
+    """Pydantic error location → (YAML path, union member the error is about).
+
+    An error inside the mapping member of a union (a key of ``stall_escape``)
+    keeps its full path unless ``root`` is set.
+    """
+    parts: list[str] = []
+    for i, item in enumerate(loc):
+        if isinstance(item, int):
+            parts[-1:] = [f"{parts[-1]}[{item}]"] if parts else [f"[{item}]"]
+        elif item in DISCRIMINATOR_TAGS:
+            continue  # discriminator tags pydantic inserts in the path
+        elif item in _UNION_MEMBERS or "[" in item:
+            if item.endswith("Spec") and i < len(loc) - 1 and not root:
+                continue
+            return ".".join(parts) or "scenario", item
+        else:
+            parts.append(str(item))
+    return ".".join(parts) or "scenario", None
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _problem(first: dict[str, Any]) -> tuple[str, str]:
+    """(problem, fix) of one pydantic error, in the words of the other errors."""
+    kind, ctx, got = first["type"], first.get("ctx", {}), first.get("input")
+    if kind == "missing":
+        return "required key is missing", "add it"
+    if kind in ("greater_than", "greater_than_equal"):
+        bound = f"{ctx.get('gt', ctx.get('ge')):g}"
+        sign = ">" if kind == "greater_than" else "≥"
+        positive = kind == "greater_than" and bound == "0"
+        fix = "give a positive number" if positive else f"give a number {sign} {bound}"
+        return f"must be {sign} {bound}, got {_shown(got)}", fix
+    if kind == "finite_number":
+        return f"must be a finite number, got {_shown(got)}", "use finite numbers"
+    if kind in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
+        wanted = "an integer" if kind.startswith("int") else "a number"
+        return f"must be {wanted}, got {_shown(got)}", ""
+    if kind in ("list_type", "too_short"):
+        if kind == "list_type":
+            return f"must be a list, got {_shown(got)}", ""
+        least, length = ctx.get("min_length", 1), ctx.get("actual_length", 0)
+        return f"needs at least {least} item(s), got {length}", ""
+    if kind in ("string_type", "string_too_short"):
+        if kind == "string_type":
+            return f"must be a string, got {_shown(got)}", "put it in quotes"
+        return "must not be empty", ""
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return f"must be a mapping (key: value), got {_shown(got)}", ""
+    if kind == "literal_error":
+        return f"unknown value {_shown(got)}", f"use {ctx.get('expected', '')}"
+    if kind == "value_error":
+        return str(first["msg"]).removeprefix("Value error, "), ""
+    return str(first["msg"]), ""
+
+
+def translate(error: ValidationError) -> ConfigurationError:
+    """First pydantic error → ConfigurationError with a YAML-style path."""
+    errors = error.errors()
+    first = errors[0]
+    field, member = _yaml_path(first["loc"])
+    kind = first["type"]
+    fields = {_yaml_path(item["loc"], root=True)[0] for item in errors}
+    count = len(fields)
+    more = f" (and {count - 1} more problem{'s' if count > 2 else ''})" if count > 1 else ""
+    if kind == "extra_forbidden":
+        return ConfigurationError(field, "unknown key" + more, "remove it or check its spelling")
+    if kind == "union_tag_invalid":
+        context = first.get("ctx", {})
+        return NotFound(
+            field + ".type",
+            "type",
+            str(context.get("tag", "?")),
+            [tag.strip(" '") for tag in str(context.get("expected_tags", "")).split(",")],
+        )
+    if kind == "union_tag_not_found":
+        return ConfigurationError(field + ".type", "required key is missing", "add it")
+    if member is not None:
+        # A plain union (a gain, stall_escape): say what the value may be.
+        mine = [item for item in errors if _yaml_path(item["loc"])[0] == field]
+        if any(item["type"] == "finite_number" for item in mine):
+            problem = "contains a non-finite value" + more
+            return ConfigurationError(field, problem, "use finite numbers")
+        members = [m for m in dict.fromkeys(_yaml_path(item["loc"])[1] for item in mine) if m]
+        words = [_UNION_MEMBERS.get(m, m) for m in members]
+        allowed = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+        value = next(
+            (item["input"] for item in errors if item["loc"][-1] == member), first["input"]
+        )
+        return ConfigurationError(field, f"must be {allowed}, got {_shown(value)}" + more)
+    problem, fix = _problem(dict(first))
+    return ConfigurationError(field, problem + more, fix)
+
+
+def renamed(
+    error: ConfigurationError, field: str | None = None, fix: str | None = None
+) -> ConfigurationError:
+    """``error`` with another field or fix, keeping its class (e.g. NotInPcdClass)."""
+    new = error.__class__.__new__(error.__class__)
+    new.__dict__.update(error.__dict__)
+    field = error.field if field is None else field
+    ConfigurationError.__init__(new, field, error.problem, error.fix if fix is None else fix)
+    return new
+
+
+def prefixed(error: ConfigurationError, prefix: str) -> ConfigurationError:
+    """``error`` with its field put below ``prefix`` (unless already a full path)."""
+    field = error.field
+    if field.startswith("agents["):
+        return error  # already a full YAML path: keep the message as it is (e.g. a caret line)
+    return renamed(error, f"{prefix}.{field}" if field else prefix)

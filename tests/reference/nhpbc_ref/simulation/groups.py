@@ -1,0 +1,363 @@
+r"""Agents stepped together: struct-of-arrays evaluation of a team (docs/theory.md §11).
+
+A team's state vector packs every agent's ``(q_i, p̃_i)``. In sampled mode the
+simulator hands it to *groups*: a group owns some of the agents and evaluates
+them together, with arrays over its members, for
+
+- the plant: the reduced states and ``(q̇, ṗ̃)`` of paper eq. ham_imp_constr_eom;
+- the law: τ of every member from its own state, its neighbours' z (through
+  edge arrays built from each member's :class:`~nhpbc.team.LocalCoupling`, so
+  a member reads its neighbours' z and nobody else's) and its sensed
+  repulsion;
+- the logs: H_d, V_d, constraint residuals and branch codes.
+
+:class:`PerAgentGroup` is the general case: one agent, its model and
+controller called as they are. Batched groups (:mod:`nhpbc.simulation.batch`)
+take agents of one model and one controller family and replace the per-agent
+calls by array expressions; a test checks each against the per-agent path to
+round-off.
+
+Modes: a group keeps its members' modes. ``modes`` is a list with one entry
+per member (whatever the controller uses); batched groups may use an integer
+array.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+
+class AgentGroup(ABC):
+    """Some of a team's agents, evaluated together (module docstring).
+
+    Attributes:
+        members: team indices of the members [N].
+        agents: the members' :class:`~nhpbc.simulation.Agent` objects.
+        n: size of each member's q (batched groups: all equal).
+        r: size of each member's p̃.
+        m: size of each member's τ.
+        cooperative: the members read their neighbours' z.
+    """
+
+    members: npt.NDArray[np.int64]
+    agents: list[Any]
+    cooperative: bool = False
+
+    def __init__(self, agents: Sequence[Any], members: Sequence[int], offsets: Sequence[int]):
+        """Build it.
+
+        Args:
+            agents: the members.
+            members: their team indices.
+            offsets: where each member's q starts in the team state vector.
+        """
+        self.agents = list(agents)
+        self.members = np.asarray(members, dtype=np.int64)
+        model = self.agents[0].model
+        self.n, self.r, self.m = model.n, model.n - model.k, model.m
+        start = np.asarray(offsets, dtype=np.int64)[:, None]
+        # Gather/scatter indices into the team vector: q, then p̃, per member.
+        self.index_q = start + np.arange(self.n)
+        self.index_p = start + self.n + np.arange(self.r)
+
+    @property
+    def names(self) -> list[str]:
+        """Members' names."""
+        return [agent.name for agent in self.agents]
+
+    def __len__(self) -> int:
+        return len(self.agents)
+
+    # -- plant -----------------------------------------------------------------
+
+    @abstractmethod
+    def evaluate(self, x: Array) -> Any:
+        """The members' reduced states at the team state ``x`` (group-defined object)."""
+
+    @abstractmethod
+    def positions(self, state: Any) -> Array:
+        """Q of every member [N, n]."""
+
+    @abstractmethod
+    def velocities(self, state: Any) -> tuple[Array, Array]:
+        """(q̇ [N, n], ν [N, r]) of every member."""
+
+    def reduced_momenta(self, state: Any) -> Array:
+        """p̃ of every member [N, r]."""
+        return np.atleast_2d(state.p_t)
+
+    @abstractmethod
+    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+        """(q̇ [N, n], ṗ̃ [N, r]) under the inputs ``tau`` [N, m]."""
+
+    def attach_avoidance(self, avoidance: Any) -> None:
+        """Read the sensed repulsion; by default no member may react (they stay obstacles).
+
+        Groups whose law takes the repulsion (the wheeled ones) override this.
+
+        Raises:
+            ValueError: a member reacts to ``avoidance``.
+        """
+        reacting = [
+            agent.name
+            for agent, i in zip(self.agents, self.members.tolist(), strict=True)
+            if avoidance.repulsions[i] is not None
+        ]
+        if reacting:
+            raise ValueError(f"{type(self).__name__} members cannot react to avoidance: {reacting}")
+
+    def write(self, dx: Array, qdot: Array, p_t_dot: Array) -> None:
+        """Scatter the members' derivatives into the team derivative ``dx``."""
+        dx[self.index_q] = qdot
+        dx[self.index_p] = p_t_dot
+
+    # -- law -------------------------------------------------------------------
+
+    def cooperative_variables(self, state: Any) -> Array | None:
+        """Z of every member [N, ℓ] (None unless ``cooperative``)."""
+        return None
+
+    @abstractmethod
+    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+        """τ [N, m] of every member.
+
+        Args:
+            state: from :meth:`evaluate`.
+            modes: the members' modes.
+            z: every team agent's z [N_team, ℓ] (rows of agents without one
+                are NaN); a member reads only its neighbours' rows.
+            t: time [s].
+        """
+
+    # -- modes -----------------------------------------------------------------
+
+    @abstractmethod
+    def initial_modes(self, t: float, state: Any) -> Any:
+        """The members' modes at the start."""
+
+    def settle(
+        self, t: float, state: Any, modes: Any, z: Array | None
+    ) -> list[tuple[int, str, int, int]]:
+        """Apply every transition whose guard is already positive (in place on ``modes``).
+
+        Returns (member position, guard name, branch before, branch after) for
+        each transition made, in order.
+        """
+        return []
+
+    @abstractmethod
+    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+        """Branch code of each member's mode [N]."""
+
+    # -- logs ------------------------------------------------------------------
+
+    @abstractmethod
+    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+        """(H_d [N], V_d [N]) at ``state`` (after :meth:`inputs` at the same state)."""
+
+    @abstractmethod
+    def momenta(self, state: Any) -> Array:
+        """Full momenta p [N, n]."""
+
+    @abstractmethod
+    def residuals(self, state: Any) -> Array:
+        """Max |A(q)ᵀ q̇| of every member [N] (0 without constraints)."""
+
+    def matching(self, state: Any, modes: Any) -> Array:
+        """Largest matching-condition residual of every member [N] (NaN: nothing to match)."""
+        return np.full(len(self), np.nan)
+
+
+class NetworkArrays:
+    r"""The members' consensus inputs u_i = Σ W_ij (z_j - z_i + r_ji) + K_L (z*_i - z_i), as arrays.
+
+    Built from each member's :class:`~nhpbc.team.LocalCoupling`: row i of the
+    neighbour table lists member i's neighbours (team indices), weights and
+    offsets in the coupling's order, so a member's input reads its
+    neighbours' z and nothing else, and sums them in the same order as
+    :meth:`LocalCoupling.compute_input`. Rows are padded to the largest degree
+    with zero weights on the member's own z (an exact +0).
+    """
+
+    def __init__(self, couplings: Sequence[Any], index: dict[str, int], dim: int) -> None:
+        """Build it.
+
+        Args:
+            couplings: one LocalCoupling per member.
+            index: team index of each agent name.
+            dim: ℓ.
+        """
+        count = len(couplings)
+        degree = max((len(c.neighbours) for c in couplings), default=0)
+        self.dim = dim
+        self.source = np.zeros((count, degree), dtype=np.int64)
+        self.weight = np.zeros((count, degree, dim, dim))
+        self.offset = np.zeros((count, degree, dim))
+        self.leader_gain = np.zeros((count, dim, dim))
+        self.leader_target = np.zeros((count, dim))
+        self.stiffness = np.zeros((count, dim, dim))
+        self.has_leader = np.zeros(count, dtype=bool)
+        for i, coupling in enumerate(couplings):
+            self.source[i] = index[coupling.agent]
+            for j, (name, weight, offset) in enumerate(coupling.neighbours):
+                self.source[i, j] = index[name]
+                self.weight[i, j] = weight
+                self.offset[i, j] = offset
+            if coupling.leader is not None:
+                self.has_leader[i] = True
+                self.leader_gain[i] = coupling.leader.gain
+                self.leader_target[i] = coupling.leader.target
+            self.stiffness[i] = coupling.stiffness()
+        self.any_leader = bool(np.any(self.has_leader))
+
+    def compute(self, z_own: Array, z_team: Array) -> Array:
+        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ]."""
+        u = np.zeros_like(z_own)
+        for j in range(self.source.shape[1]):
+            error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
+            u = u + np.einsum("nab,nb->na", self.weight[:, j], error)
+        if self.any_leader:
+            pull = np.einsum("nab,nb->na", self.leader_gain, self.leader_target - z_own)
+            u = np.where(self.has_leader[:, None], u + pull, u)
+        return u
+
+
+#: Largest number of mode changes accepted at one instant (guards that keep
+#: firing after a transition are a controller bug, not a result).
+MAX_INSTANT_TRANSITIONS = 8
+
+
+class PerAgentGroup(AgentGroup):
+    """One agent, evaluated through its model's and controller's own methods.
+
+    The state is the agent's :class:`~nhpbc.models.model.ReducedState`; a team
+    member's neighbours' z are read from the team's z rows of its neighbours.
+    """
+
+    def __init__(self, agent: Any, member: int, offset: int, index: dict[str, int]) -> None:
+        """Build it.
+
+        Args:
+            agent: the agent.
+            member: its team index.
+            offset: where its q starts in the team vector.
+            index: team index of every agent name.
+        """
+        super().__init__([agent], [member], [offset])
+        self.agent = agent
+        self.model = agent.model
+        self.controller = agent.controller
+        self.cooperative = bool(getattr(agent.controller, "cooperative", False))
+        self._neighbours = (
+            [(name, index[name]) for name in agent.controller.neighbours]
+            if self.cooperative
+            else []
+        )
+        self._q = self.index_q[0]
+        self._p = self.index_p[0]
+
+    def evaluate(self, x: Array) -> Any:
+        """The agent's reduced state."""
+        return self.model.reduce(x[self._q], x[self._p])
+
+    def positions(self, state: Any) -> Array:
+        """Q [1, n]."""
+        return state.q[None, :]
+
+    def velocities(self, state: Any) -> tuple[Array, Array]:
+        """(q̇ [1, n], ν [1, r])."""
+        return state.qdot[None, :], state.nu[None, :]
+
+    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+        """The model's right-hand side."""
+        qdot, p_t_dot = self.model.dynamics(state, tau[0])
+        return qdot[None, :], p_t_dot[None, :]
+
+    def write(self, dx: Array, qdot: Array, p_t_dot: Array) -> None:
+        """Scatter into the team derivative."""
+        dx[self._q] = qdot[0]
+        dx[self._p] = p_t_dot[0]
+
+    def neighbour_z(self, z: Array | None) -> dict[str, Array]:
+        """The neighbours' z, by name, from the team's z rows."""
+        assert z is not None
+        return {name: z[j] for name, j in self._neighbours}
+
+    def cooperative_variables(self, state: Any) -> Array | None:
+        """Z [1, ℓ]."""
+        if not self.cooperative:
+            return None
+        return self.controller.compute_cooperative_variable(state.q)[None, :]
+
+    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+        """τ [1, m] from the controller."""
+        if self.cooperative:
+            tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+        else:
+            tau = self.controller.compute_input(state, modes[0])
+        return np.asarray(tau, dtype=float)[None, :]
+
+    def guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
+        """The controller's guards (a team member's also see its neighbours' z)."""
+        if self.cooperative:
+            return self.controller.compute_guards(t, state, mode, self.neighbour_z(z))
+        return self.controller.compute_guards(t, state, mode)
+
+    def initial_modes(self, t: float, state: Any) -> Any:
+        """[the controller's initial mode]."""
+        return [self.controller.initial_mode(t, state)]
+
+    def settle(
+        self, t: float, state: Any, modes: Any, z: Array | None
+    ) -> list[tuple[int, str, int, int]]:
+        """Fire the controller's positive guards, one at a time."""
+        controller = self.controller
+        if not controller.guard_names:
+            return []
+        made = []
+        for _ in range(MAX_INSTANT_TRANSITIONS):
+            firing = np.flatnonzero(self.guards(t, state, modes[0], z) > 0.0)
+            if firing.size == 0:
+                return made
+            guard = int(firing[0])
+            before = controller.branch_code(modes[0])
+            modes[0] = controller.transition(t, state, modes[0], guard)
+            made.append(
+                (0, controller.guard_names[guard], before, controller.branch_code(modes[0]))
+            )
+        raise RuntimeError(f"{self.agent.name}: guards keep firing at t = {t}")
+
+    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+        """[branch code]."""
+        return np.array([self.controller.branch_code(modes[0])], dtype=np.int64)
+
+    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+        """([H_d], [V_d])."""
+        energy = self.controller.compute_energy(state, modes[0])
+        return np.array([energy.H_d]), np.array([energy.V_d])
+
+    def momenta(self, state: Any) -> Array:
+        """P [1, n]."""
+        return state.p[None, :]
+
+    def residuals(self, state: Any) -> Array:
+        """[max |Aᵀ q̇|]."""
+        res = self.model.constraint_residual(state.q, state.qdot)
+        return np.array([float(np.max(np.abs(res))) if res.size else 0.0])
+
+    def matching(self, state: Any, modes: Any) -> Array:
+        """[largest matching residual] for an underactuated law, else [NaN]."""
+        model = self.model
+        if not (
+            hasattr(self.controller, "compute_matching_residuals") and model.m < model.n - model.k
+        ):
+            return np.array([np.nan])
+        kinetic, potential = self.controller.compute_matching_residuals(state, modes[0])
+        return np.array([float(np.max(np.abs(np.concatenate([kinetic, potential]))))])

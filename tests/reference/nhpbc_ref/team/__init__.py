@@ -1,0 +1,23 @@
+"""The team: communication graph, cooperative variables, distributed law."""
+
+from .cooperative import (
+    CooperativeController,
+    CooperativeVariable,
+    CoordinateVariable,
+    DesignVariable,
+    FramePositionVariable,
+)
+from .graph import CommunicationGraph, Edge, Leader, LocalCoupling, topology_edges
+
+__all__ = [
+    "CommunicationGraph",
+    "CooperativeController",
+    "CooperativeVariable",
+    "CoordinateVariable",
+    "DesignVariable",
+    "Edge",
+    "FramePositionVariable",
+    "Leader",
+    "LocalCoupling",
+    "topology_edges",
+]
