@@ -23,14 +23,14 @@ Array = npt.NDArray[np.float64]
 def mv(A: Array, x: Array) -> Array:
     """A x for ``A`` [..., a, b] and ``x`` [..., b]: [..., a]."""
     if A.ndim == 2:
-        return x @ A.T  # type: ignore[no-any-return]
+        return A @ x if x.ndim == 1 else x @ A.T  # type: ignore[no-any-return]
     return np.matmul(A, x[..., None])[..., 0]  # type: ignore[no-any-return]
 
 
 def mtv(A: Array, x: Array) -> Array:
     """Aᵀ x for ``A`` [..., a, b] and ``x`` [..., a]: [..., b]."""
     if A.ndim == 2:
-        return x @ A  # type: ignore[no-any-return]
+        return A.T @ x if x.ndim == 1 else x @ A  # type: ignore[no-any-return]
     return np.matmul(x[..., None, :], A)[..., 0, :]  # type: ignore[no-any-return]
 
 
@@ -64,17 +64,20 @@ def solve(A: Array, b: Array) -> Array:
     if d == 1:
         return b / A[..., 0]  # type: ignore[no-any-return]
     if d == 2:
-        single = A.ndim == 2 and b.ndim == 1
-        if single:  # plain floats: one agent's 2 × 2 system without numpy's per-call cost
+        if A.ndim == 2 and b.ndim == 1:  # one agent: the inverse in floats, then one product
             (a00, a01), (a10, a11) = A.tolist()
-            b0, b1 = b.tolist()
-        else:
-            a00, a01, a10, a11 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
-            b0, b1 = b[..., 0], b[..., 1]
+            det = a00 * a11 - a01 * a10
+            if det == 0.0:
+                raise np.linalg.LinAlgError("Singular matrix")
+            return (np.array([[a11, -a01], [-a10, a00]]) / det) @ b  # type: ignore[no-any-return]
+        a00, a01, a10, a11 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
         det = a00 * a11 - a01 * a10
-        if (det == 0.0) if single else np.any(det == 0.0):
+        if np.any(det == 0.0):
             raise np.linalg.LinAlgError("Singular matrix")
-        return vector((a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det, batched=not single)
+        b0, b1 = b[..., 0], b[..., 1]
+        # Entries of the inverse first, as the product above rounds them.
+        i00, i01, i10, i11 = a11 / det, -a01 / det, -a10 / det, a00 / det
+        return vector(i00 * b0 + i01 * b1, i10 * b0 + i11 * b1, batched=True)
     if A.ndim == 2 and b.ndim == 1:
         return np.linalg.solve(A, b)  # type: ignore[no-any-return]
     A, b = np.broadcast_arrays(A, b[..., None])
