@@ -65,8 +65,8 @@ class Controller(ABC):
         return DesiredEnergy(float("nan"), float("nan"))
 
     def compute_guards(self, t: float, state: ReducedState, mode: Any) -> Array:
-        """Guard values [len(guard_names)]; a mode change fires when one turns > 0."""
-        return np.zeros(0)
+        """Guard values [..., len(guard_names)]; a mode change fires when one turns > 0."""
+        return np.zeros(state.q.shape[:-1] + (0,))
 
     def transition(self, t: float, state: ReducedState, mode: Any, guard: int) -> Any:
         """Mode entered when guard ``guard`` fires."""
