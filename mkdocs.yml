@@ -71,6 +71,7 @@ nav:
   - How-to:
       - Describe your team in YAML: teams.md
       - Add your own robot: add_a_robot.md
+      - Extend nhpbc (model, law, design): extending.md
       - Robots from URDF: robots.md
   - Gallery: gallery.md
   - Theory: theory.md
