@@ -69,7 +69,8 @@ def _batchable(value: Any, seen: set[int]) -> bool:
         return all(_batchable(item, seen) for item in value.values())
     if not getattr(value, "batchable", True):
         return False
-    if getattr(type(value), "__batch__", None) is not None or _is_function(value):
+    kind = type(value)
+    if getattr(kind, "__batch__", None) is not None or _is_function(value):
         return True
     attributes = _attributes(value)
     return attributes is None or all(_batchable(item, seen) for _, item in attributes)
@@ -77,10 +78,17 @@ def _batchable(value: Any, seen: set[int]) -> bool:
 
 def signature(obj: Any) -> Hashable:
     """Hashable description of what must agree for :func:`stack` (module docstring)."""
-    return _signature(obj, {})
+    return _signature(obj, {}, [True])
 
 
-def _signature(value: Any, seen: dict[int, int]) -> Hashable:
+def batch_key(obj: Any) -> Hashable | None:
+    """:func:`signature` of ``obj``, or None when something in it opts out (one walk)."""
+    flag = [True]
+    key = _signature(obj, {}, flag)
+    return key if flag[0] else None
+
+
+def _signature(value: Any, seen: dict[int, int], flag: list[bool]) -> Hashable:
     if isinstance(value, np.ndarray):
         if value.dtype.kind in "biu":  # indices and masks: structure
             return ("index", value.shape, value.tobytes())
@@ -98,13 +106,13 @@ def _signature(value: Any, seen: dict[int, int]) -> Hashable:
         return ("ref", seen[key])
     if isinstance(value, (tuple, list)):
         seen[key] = len(seen)
-        items = tuple(_signature(item, seen) for item in value)
+        items = tuple(_signature(item, seen, flag) for item in value)
         return (type(value), items)
     if isinstance(value, dict):
         seen[key] = len(seen)
         return (
             "dict",
-            tuple((k, _signature(v, seen)) for k, v in sorted(value.items(), key=_key)),
+            tuple((k, _signature(v, seen, flag)) for k, v in sorted(value.items(), key=_key)),
         )
     hook = getattr(type(value), "__batch_signature__", None)
     if hook is not None:
@@ -118,10 +126,11 @@ def _signature(value: Any, seen: dict[int, int]) -> Hashable:
     if attributes is None:
         return ("object", id(value))
     seen[key] = len(seen)
+    if not getattr(value, "batchable", True):
+        flag[0] = False
     return (
         type(value),
-        batchable(value),
-        tuple((name, _signature(item, seen)) for name, item in attributes),
+        tuple((name, _signature(item, seen, flag)) for name, item in attributes),
     )
 
 
@@ -215,10 +224,12 @@ def _stack_members(values: list[Any], memo: dict[tuple[int, ...], Any]) -> Any:
 
 def _stack_data(values: list[Any]) -> Any:
     first = values[0]
-    arrays = [np.asarray(value) for value in values]
-    shape = arrays[0].shape
-    if any(array.shape != shape for array in arrays[1:]):
-        raise Unstackable(f"array shapes differ: {shape} and others")
-    if all(np.array_equal(arrays[0], array) for array in arrays[1:]):
+    try:
+        stacked = np.array(values, dtype=np.result_type(*values))
+    except ValueError as error:  # ragged: shapes differ
+        raise Unstackable(f"array shapes differ: {np.shape(first)} and others") from error
+    if stacked.dtype == object or stacked.shape[1:] != np.shape(first):
+        raise Unstackable(f"array shapes differ: {np.shape(first)} and others")
+    if np.all(stacked == stacked[0]):  # shared by every member: keep it unstacked
         return first
-    return np.stack(arrays)
+    return stacked

@@ -526,6 +526,15 @@ class ExpressionMatrix:
         """``(rows, cols)``."""
         return len(self.entries), len(self.entries[0])
 
+    def __batch_signature__(self) -> str:
+        """A formula is structure: agents batch together when their formulas read the same."""
+        return str(self)
+
+    @classmethod
+    def __batch__(cls, members: list[ExpressionMatrix]) -> ExpressionMatrix:
+        """Equal formulas (same signature): the first member's stands for all."""
+        return members[0]
+
     @cached_property
     def variables(self) -> frozenset[str]:
         """The variable names any entry uses."""

@@ -7,7 +7,8 @@ readable (``mv(M_d, w)`` for M_d w) and cheap for both cases:
 
 - a matrix without batch axes (a gain shared by every member) is applied
   with one BLAS call, ``x @ A.T``, whatever the batch shape of ``x``;
-- stacked matrices use ``np.matmul`` over the batch;
+- stacked matrices use ``np.einsum`` over the batch (for 2 × 2 and 3 × 3
+  blocks several times faster than ``np.matmul``'s loop);
 - 1 × 1 and 2 × 2 systems are solved in closed form: for the reduced models
   of wheeled robots ``np.linalg.solve`` spends most of its time in dispatch.
 """
@@ -24,14 +25,15 @@ def mv(A: Array, x: Array) -> Array:
     """A x for ``A`` [..., a, b] and ``x`` [..., b]: [..., a]."""
     if A.ndim == 2:
         return A @ x if x.ndim == 1 else x @ A.T  # type: ignore[no-any-return]
-    return np.matmul(A, x[..., None])[..., 0]  # type: ignore[no-any-return]
+    # Stacked small matrices: einsum's loop is several times faster than matmul's.
+    return np.einsum("...ab,...b->...a", A, x)  # type: ignore[no-any-return]
 
 
 def mtv(A: Array, x: Array) -> Array:
     """Aᵀ x for ``A`` [..., a, b] and ``x`` [..., a]: [..., b]."""
     if A.ndim == 2:
         return A.T @ x if x.ndim == 1 else x @ A  # type: ignore[no-any-return]
-    return np.matmul(x[..., None, :], A)[..., 0, :]  # type: ignore[no-any-return]
+    return np.einsum("...ab,...a->...b", A, x)  # type: ignore[no-any-return]
 
 
 def dot(a: Array, b: Array) -> Array:

@@ -21,9 +21,9 @@ import numpy.typing as npt
 
 from ..checks import check_positive
 from ..exceptions import ConfigurationError
-from ..linalg import matrix, vector
+from ..linalg import matrix
 from .model import Array, ReducedState
-from .rolling import RollingModel
+from .rolling import RollingModel, rolling_reduce
 
 
 @dataclass(frozen=True)
@@ -60,11 +60,6 @@ class DifferentialDriveParameters:
                 f"inertia about the axle {self.inertia} must exceed m (d² + e²) = {parallel:.4g}",
                 "increase the inertia or reduce the centre-of-mass offset",
             )
-
-
-def _over(constant: Array, batch: tuple[int, ...]) -> Array:
-    """A per-member constant [a, b] given the batch axes (a read-only view)."""
-    return np.broadcast_to(constant, batch + constant.shape[-2:]) if batch else constant
 
 
 class DifferentialDriveModel(RollingModel):
@@ -120,40 +115,11 @@ class DifferentialDriveModel(RollingModel):
         return super()._velocity_quadratic(q, qdot)
 
     def reduce(self, q: Array, p_t: Array) -> ReducedState:
-        """The reduced model in closed form (docs/theory.md §11).
-
-        M̃ = [[m, -m e], [-m e, I₀]] is constant, so ∂H̃/∂q = 0 at fixed p̃;
-        Y = m d ω [[0, 1], [-1, 0]]; F̃ = [[1, 1], [b, -b]] / R_w. A test checks
-        it against the generic construction of the base class.
-        """
+        """The reduced model in closed form (:func:`~nhpbc.models.rolling.rolling_reduce`)."""
         par = self.parameters
-        m, md, me, inertia = par.mass, self._md, self._me, par.inertia
         b, R = par.half_track, par.wheel_radius
-        theta = q[..., 2]
-        c, s = np.cos(theta), np.sin(theta)
-        batch = theta.shape
-        on = bool(batch) or np.ndim(m) > 0  # a batch axis (else plain numbers)
-        p0, p1 = p_t[..., 0], p_t[..., 1]
-        if not on:  # plain floats: cheaper entries for one agent
-            c, s, p0, p1 = float(c), float(s), float(p0), float(p1)
-        det = m * inertia - me * me
-        v = (inertia * p0 + me * p1) / det
-        w = (me * p0 + m * p1) / det
-        m13, m23 = -(md * s + me * c), md * c - me * s
-        zero = np.zeros(q.shape)
-        return ReducedState(
-            q=q,
-            p_t=p_t,
-            S=matrix([[c, 0.0], [s, 0.0], [0.0, 1.0]], on),
-            M=matrix([[m, 0.0, m13], [0.0, m, m23], [m13, m23, inertia]], on),
-            M_t=_over(matrix([[m, -me], [-me, inertia]]), batch),
-            F_t=_over(matrix([[1.0 / R, 1.0 / R], [b / R, -b / R]]), batch),
-            nu=vector(v, w, batched=on),
-            qdot=vector(c * v, s * v, w, batched=on),
-            p=vector(v * m * c + w * m13, v * m * s + w * m23, -v * me + w * inertia, batched=on),
-            Y=matrix([[0.0, md * w], [-md * w, 0.0]], on),
-            dH_dq=zero,
-            dV_dq=zero.copy(),
+        return rolling_reduce(
+            q, p_t, par.mass, self._md, self._me, par.inertia, [[1.0 / R, 1.0 / R], [b / R, -b / R]]
         )
 
     def input_matrix(self, q: Array) -> Array:

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..linalg import matrix
-from .model import Array
+from ..linalg import matrix, vector
+from .model import Array, ReducedState
 from .pcd_model import PcdModel
 
 
@@ -64,3 +64,64 @@ class RollingModel(PcdModel):
         """∂D_s/∂θ = (-sin θ, cos θ)^T [..., 2, 1, 1]."""
         theta = r[..., 0]
         return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)[..., None, None]
+
+
+def rolling_reduce(
+    q: Array,
+    p_t: Array,
+    mass: Array | float,
+    md: Array | float,
+    me: Array | float,
+    inertia: Array | float,
+    F_t: list[list[Array | float]],
+) -> ReducedState:
+    r"""The reduced model of a planar rigid body rolling along its heading, in closed form.
+
+    For q = (x, y, θ) of the rolling point, the body inertia
+    M_b = [[m, 0, -m e], [0, m, m d], [-m e, m d, I₀]] (centre of mass at (d, e)
+    in the body frame) rotated by T(θ) = blockdiag(R(θ), 1), and
+    S = [[c, 0], [s, 0], [0, 1]] (docs/theory.md §11):
+
+    .. math::
+
+        \tilde M = \begin{bmatrix} m & -m e \\ -m e & I_0 \end{bmatrix}, \quad
+        Y = m d\, ω \begin{bmatrix} 0 & 1 \\ -1 & 0 \end{bmatrix}, \quad
+        \partial \tilde H / \partial q = 0,
+
+    M̃ being constant. ``md``, ``me`` are m d and m e; ``F_t`` is the constant
+    F̃ = Sᵀ F (rows of entries). Every argument may carry the batch axes. A test
+    checks this against the generic construction of :class:`ConstrainedModel`.
+    """
+    theta = q[..., 2]
+    c, s = np.cos(theta), np.sin(theta)
+    batch = theta.shape
+    on = bool(batch) or np.ndim(mass) > 0  # a batch axis (else plain numbers)
+    p0, p1 = p_t[..., 0], p_t[..., 1]
+    if not on:  # plain floats: cheaper entries for one agent
+        c, s, p0, p1 = float(c), float(s), float(p0), float(p1)
+    det = mass * inertia - me * me
+    v = (inertia * p0 + me * p1) / det
+    w = (me * p0 + mass * p1) / det
+    m13, m23 = -(md * s + me * c), md * c - me * s
+    zero = np.zeros(q.shape)
+    return ReducedState(
+        q=q,
+        p_t=p_t,
+        S=matrix([[c, 0.0], [s, 0.0], [0.0, 1.0]], on),
+        M=matrix([[mass, 0.0, m13], [0.0, mass, m23], [m13, m23, inertia]], on),
+        M_t=_over(matrix([[mass, -me], [-me, inertia]]), batch),
+        F_t=_over(matrix(F_t), batch),
+        nu=vector(v, w, batched=on),
+        qdot=vector(c * v, s * v, w, batched=on),
+        p=vector(v * mass * c + w * m13, v * mass * s + w * m23, -v * me + w * inertia, batched=on),
+        Y=matrix([[0.0, md * w], [-md * w, 0.0]], on),
+        dH_dq=zero,
+        dV_dq=zero.copy(),
+    )
+
+
+def _over(constant: Array, batch: tuple[int, ...]) -> Array:
+    """A per-member constant [..., a, b] given the batch axes (a read-only view)."""
+    if not batch or constant.shape[:-2] == batch:
+        return constant
+    return np.broadcast_to(constant, batch + constant.shape[-2:])

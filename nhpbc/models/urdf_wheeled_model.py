@@ -34,9 +34,9 @@ from ..expressions import ExpressionMatrix, parse_matrix
 from ..linalg import mtv, mv, transpose
 from ..robots.loading import load_robot
 from .differential_drive import DifferentialDriveParameters
-from .model import Array
+from .model import Array, ReducedState
 from .pcd_model import PcdModel
-from .rolling import RollingModel
+from .rolling import RollingModel, rolling_reduce
 
 #: Built-in constraint kinds: the rolling constraint ẋ sin θ - ẏ cos θ = 0.
 CONSTRAINT_KINDS: dict[str, list[list[str | float]]] = {
@@ -220,6 +220,21 @@ class UrdfWheeledModel(PcdModel):
     def pcd_signature(self) -> tuple[str, ...]:
         """The declared A_s, the free coordinate's name, the body and the actuation."""
         return (str(self.A_s), self._r_name, repr(self.body), self.actuation)
+
+    def reduce(self, q: Array, p_t: Array) -> ReducedState:
+        """The reduced model; closed form for a built-in constraint kind (it rolls)."""
+        if not self._rolling:
+            return super().reduce(q, p_t)
+        body = self.body
+        m, b, R = body.mass, body.half_track, body.wheel_radius
+        F_t: list[list[Array | float]] = (
+            [[1.0 / R, 1.0 / R], [b / R, -b / R]]
+            if self.actuation == "differential"
+            else [[1.0, 0.0], [0.0, 1.0]]
+        )
+        return rolling_reduce(
+            q, p_t, m, m * body.com_offset, m * body.com_lateral_offset, body.inertia, F_t
+        )
 
     # -- inertia: the body inertia rotated into world coordinates -------------
 

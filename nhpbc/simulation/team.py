@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..batching import Unstackable
 from ..exceptions import ConfigurationError
 from .groups import AgentGroup, FamilyGroup, PerAgentGroup
 from .options import BATCH_THRESHOLD, Agent, SimulationOptions
@@ -49,6 +50,7 @@ class Team:
         self.size = offset
         self._sizes = [agent.model.n for agent in self.agents]
         self.evaluations = 0
+        self._initial: Array | None = None
         # Agents in a team (their controllers read neighbours' z).
         self.cooperative = {
             i
@@ -94,7 +96,7 @@ class Team:
         kinds: dict[tuple[Any, ...], list[int]] = {}
         if batch != "never":
             for i, agent in enumerate(self.agents):
-                key = _family_key(agent, i in self.cooperative)
+                key = _family_class_key(agent, i in self.cooperative)
                 if key is not None:
                     pass
                 elif ArmGroup.accepts(agent) and not self._reacts(i):
@@ -107,17 +109,29 @@ class Team:
         smallest = 1 if batch == "always" else BATCH_THRESHOLD
         grouped: dict[int, AgentGroup] = {}
         batched: set[int] = set()
-        for key, members in kinds.items():
+        pending = list(kinds.items())
+        while pending:
+            key, members = pending.pop(0)
             if len(members) < smallest:
                 continue
             kind = key[0]
-            group = kind(
-                [self.agents[i] for i in members],
-                members,
-                [offsets[i] for i in members],
-                self.index,
-                self.dim,
-            )
+            try:
+                group = kind(
+                    [self.agents[i] for i in members],
+                    members,
+                    [offsets[i] for i in members],
+                    self.index,
+                    self.dim,
+                )
+            except Unstackable:
+                # One class, several structures: split by signature (one walk per agent).
+                split: dict[Any, list[int]] = {}
+                for i in members:
+                    signature = _family_key(self.agents[i], i in self.cooperative)
+                    if signature is not None:
+                        split.setdefault(signature, []).append(i)
+                pending.extend(split.items())
+                continue
             if kind is FamilyGroup and not _probe(group, self):
                 continue  # a law that does not evaluate over a batch: one by one
             if self.avoidance is not None:
@@ -126,8 +140,6 @@ class Team:
             if len(members) > 1:
                 # Read from the avoidance layer's arrays, not from per-agent writes.
                 batched.update(members)
-            else:
-                grouped[members[0]] = group
         groups: list[AgentGroup] = []
         placed: set[int] = set()
         for group in grouped.values():
@@ -254,7 +266,12 @@ class Team:
         return x
 
     def initial_state(self) -> Array:
-        """The team state at t = 0: every agent's q0 and p̃0 = M̃(q0) ν0."""
+        """The team state at t = 0: every agent's q0 and p̃0 = M̃(q0) ν0 (a fresh copy)."""
+        if self._initial is None:
+            self._initial = self._initial_state()
+        return self._initial.copy()
+
+    def _initial_state(self) -> Array:
         x = np.zeros(self.size)
         for agent, (sq, sp) in zip(self.agents, self.slices, strict=True):
             x[sq] = agent.q0
@@ -279,16 +296,32 @@ class Team:
         return worst
 
 
-def _family_key(agent: Agent, cooperative: bool) -> tuple[Any, ...] | None:
-    """(FamilyGroup, classes, signature) of an agent whose model and law batch; None otherwise."""
-    from ..batching import batchable, signature
+def _family_class_key(agent: Agent, cooperative: bool) -> tuple[Any, ...] | None:
+    """(FamilyGroup, model class, law class) of an agent whose classes batch; None otherwise.
 
+    The structure is checked when the group stacks its members (or by
+    :func:`_family_key` when they differ).
+    """
     model, controller = agent.model, agent.controller
-    if not (batchable(model) and batchable(controller)):
-        return None
     if cooperative != bool(getattr(controller, "cooperative", False)):
         return None
-    return (FamilyGroup, type(model), type(controller), signature((model, controller)))
+    parts = (model, controller, getattr(controller, "law", None))
+    if not all(getattr(part, "batchable", True) for part in parts):
+        return None
+    return (FamilyGroup, type(model), type(controller))
+
+
+def _family_key(agent: Agent, cooperative: bool) -> tuple[Any, ...] | None:
+    """(FamilyGroup, classes, signature) of an agent whose model and law batch; None otherwise."""
+    from ..batching import batch_key
+
+    model, controller = agent.model, agent.controller
+    if cooperative != bool(getattr(controller, "cooperative", False)):
+        return None
+    key = batch_key((model, controller))
+    if key is None:
+        return None
+    return (FamilyGroup, type(model), type(controller), key)
 
 
 def _probe(group: FamilyGroup, team: Team) -> bool:
@@ -314,7 +347,11 @@ def _probe(group: FamilyGroup, team: Team) -> bool:
     except Exception:  # noqa: BLE001 - any failure means: not batchable
         return False
     u = group._u
-    for j, agent in enumerate(group.agents):
+    count = len(group.agents)
+    # A law written for one agent mixes the members up whichever members are
+    # compared: the first, the last and two between them are enough.
+    for j in sorted({0, count // 3, (2 * count) // 3, count - 1}):
+        agent = group.agents[j]
         member = agent.model.reduce(agent.q0, x[group.index_p[j]])
         mode = agent.controller.initial_mode(0.0, member)
         if u is not None:
