@@ -499,10 +499,10 @@ def best_of(function: Callable[[], Run], repeats: int = 3) -> tuple[float, Run]:
 #: Functions whose cumulative time splits each tool's run (file suffix, name).
 BREAKDOWN = {
     "nhpbc": {
-        "integration (_run_continuous)": ("simulation/simulator.py", "_run_continuous"),
-        "logs (_assemble: tau, H_d, V_d, residuals per sample)": (
-            "simulation/simulator.py",
-            "_assemble",
+        "integration (run_continuous)": ("simulation/continuous.py", "run_continuous"),
+        "logs (record_continuous: tau, H_d, V_d, residuals per sample)": (
+            "simulation/logs.py",
+            "record_continuous",
         ),
         "model.reduce": ("models/model.py", "reduce"),
         "controller.compute_input": ("controllers/ida_pbc.py", "compute_input"),

@@ -429,7 +429,7 @@ def test_validate_catches_it_without_simulating(
         raise AssertionError("validate ran a simulation")
 
     monkeypatch.setattr(nhpbc.simulation, "simulate", refuse)
-    for name in ("simulate", "_run_continuous", "_run_sampled"):
+    for name in ("simulate", "run_continuous", "run_sampled"):
         monkeypatch.setattr(simulator, name, refuse)
     path = _scenario_file(tmp_path, mutate)
     assert main(["validate", str(path)]) == 2
