@@ -109,3 +109,43 @@ def test_initial_angle_outside_the_design_domain_exits_2(tmp_path, capsys):
     assert main(["validate", str(path)]) == 2
     message = capsys.readouterr().err
     assert "error: agents[0].initial.q" in message and "pi/2" in message
+
+
+def test_batched_matching_residuals_vanish_at_random_states():
+    """N cart–pendulums with their own L and gains, stacked: every condition ≈ 0 over [N, ...]."""
+    from nhpbc.batching import stack
+
+    count = 5
+    laws = [
+        CartPendulumController(
+            CartPendulumModel(CartPendulumParameters(length=0.5 + 0.4 * i)),
+            goal_z=[0.3 * i],
+            K_z=5.0 + i,
+            K_d=0.1 * i,
+            k=0.04 + 0.01 * i,
+            m22=0.01 + 0.003 * i,
+        )
+        for i in range(count)
+    ]
+    law = stack(laws)
+    assert np.shape(law.model.b) == (count,) and np.shape(law.design.k) == (count,)
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        q = np.stack([rng.uniform(-1.3, 1.3, count), rng.uniform(-3, 3, count)], axis=1)
+        p = rng.normal(0, 1, (count, 2))
+        state = law.model.reduce(q, p)
+        residuals = law.compute_matching_residuals(state)
+        assert residuals.kinetic.shape == residuals.potential.shape == (count, 1)
+        assert np.max(np.abs(residuals.kinetic)) < 1e-9
+        assert np.max(np.abs(residuals.potential)) < 1e-9
+        M_d, _ = law.design.desired_inertia(q)
+        _, Psi = law.design.cooperative_variable(q)
+        assert np.max(np.abs(law.design.annihilator(q) @ M_d @ Psi)) < 1e-9
+        for j, own in enumerate(laws):
+            alone = own.compute_matching_residuals(own.model.reduce(q[j], p[j]))
+            assert np.max(np.abs(residuals.kinetic[j] - alone.kinetic)) < 1e-13
+            assert np.max(np.abs(residuals.potential[j] - alone.potential)) < 1e-13
+    # A plant whose a differs from the design's: the potential condition fails, member by member.
+    law.model.a = 2.0 * law.model.a
+    state = law.model.reduce(q, p)
+    assert np.min(np.abs(law.compute_matching_residuals(state).potential)) > 1e-3

@@ -132,3 +132,46 @@ def test_failing_design_exits_2_from_the_command_line(tmp_path, capsys, monkeypa
     message = capsys.readouterr().err
     assert "error: agents[0].controller: the kinetic matching condition fails" in message
     assert "Traceback" not in message and not out.exists()
+
+
+def test_batched_matching_residuals_vanish_at_random_states():
+    """N aircraft with their own g, ε and gains, stacked: every condition ≈ 0 over [N, ...]."""
+    from nhpbc.batching import stack
+    from nhpbc.models.pvtol import PvtolParameters
+
+    count = 6
+    laws = [
+        PvtolController(
+            PvtolModel(PvtolParameters(gravity=9.0 + 0.3 * i, epsilon=0.05 + 0.02 * i)),
+            goal_z=[0.1 * i, -0.2 * i],
+            K_z=1.0 + i,
+            K_d=2.0,
+            k1=1.5 + 0.2 * i,
+        )
+        for i in range(count)
+    ]
+    law = stack(laws)
+    assert np.shape(law.model.parameters.epsilon) == (count,)
+    assert np.shape(law.design.k1) == (count,)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q = np.concatenate([rng.uniform(-3, 3, (count, 2)), rng.uniform(-1.3, 1.3, (count, 1))], 1)
+        p = rng.normal(0, 1, (count, 3))
+        state = law.model.reduce(q, p)
+        residuals = law.compute_matching_residuals(state)
+        assert residuals.kinetic.shape == residuals.potential.shape == (count, 1)
+        assert np.max(np.abs(residuals.kinetic)) < 1e-9
+        assert np.max(np.abs(residuals.potential)) < 1e-9
+        # F^⊥ M_d M⁻¹ Ψ = 0, the network condition, over the batch.
+        M_d, _ = law.design.desired_inertia(q)
+        _, Psi = law.design.cooperative_variable(q)
+        assert np.max(np.abs(law.design.annihilator(q) @ M_d @ Psi)) < 1e-9
+        # Each member alone gives the same residuals (the per-agent API is a batch of none).
+        for j, own in enumerate(laws):
+            alone = own.compute_matching_residuals(own.model.reduce(q[j], p[j]))
+            assert np.max(np.abs(residuals.kinetic[j] - alone.kinetic)) < 1e-13
+            assert np.max(np.abs(residuals.potential[j] - alone.potential)) < 1e-13
+    # The stack sees the conditions fail where they fail: a plant whose ε is not the design's.
+    law.model.parameters = PvtolParameters(gravity=9.81, epsilon=0.3)
+    state = law.model.reduce(q, p)
+    assert np.min(np.abs(law.compute_matching_residuals(state).potential)) > 1e-2

@@ -1,9 +1,14 @@
-"""UnderactuatedGroup: batched PVTOLs and cart–pendulums against the per-agent path, to round-off.
+"""PVTOLs and cart–pendulums in FamilyGroup: the stacked law against each member alone.
 
-The per-agent path (:class:`PerAgentGroup`: each model's reduce/dynamics,
-each controller's compute_input/compute_energy/compute_matching_residuals)
-is the reference: the group must give the same numbers at random states, the
-same closed loop over a run, and read only its members' neighbours' z.
+The underactuated family (models, designs, UnderactuatedController and the
+team law with the design's z) is written once over a batch axis, so the
+simulator steps its agents in :class:`FamilyGroup` with the family's own
+methods on stacked objects. The reference is each member evaluated alone,
+through the per-agent API (a batch of none: ``model.reduce(q, p)``,
+``controller.compute_input(state, mode)`` or, in a team, with its
+neighbours' z): the group must give the same τ, H_d, V_d, z and matching
+residuals at seeded random states, the same closed loop over a run, and a
+member must read only its neighbours' z.
 """
 
 from __future__ import annotations
@@ -16,22 +21,34 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from nhpbc.controllers.pvtol_controller import PvtolController
-from nhpbc.io import load_scenario, scenario_from_dict
+from nhpbc.controllers.ida_pbc import IdaPbcController
+from nhpbc.io import scenario_from_dict
 from nhpbc.models.cart_pendulum import CartPendulumModel
 from nhpbc.models.pvtol import PvtolModel, PvtolParameters
-from nhpbc.potentials.repulsive_potential import RepulsionPotential
 from nhpbc.simulation import simulate
-from nhpbc.simulation.groups import AgentGroup, PerAgentGroup
+from nhpbc.simulation.groups import AgentGroup, FamilyGroup
 from nhpbc.simulation.simulator import _Team
-from nhpbc.simulation.underactuated_group import UnderactuatedGroup
-from nhpbc.team.cooperative import CooperativeController, CoordinateVariable
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ROOT / "scenarios"
 
-#: Relative tolerance of every comparison with the per-agent path.
+#: Relative tolerance of every comparison with the member evaluated alone.
 TOL = 1e-12
+
+#: The largest relative differences seen, by quantity (reported by the last test).
+WORST: dict[str, float] = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_differences():
+    """After the module: the largest differences seen, in the terminal summary."""
+    yield
+    from conftest import REPORT
+
+    if WORST:
+        REPORT.append(
+            "underactuated FamilyGroup vs each member alone, largest difference: "
+            + ", ".join(f"{key} {value:.2g}" for key, value in sorted(WORST.items()))
+        )
 
 
 def _pvtol(name: str, i: int, **law: Any) -> dict:
@@ -61,7 +78,7 @@ def _cart(name: str, i: int, **law: Any) -> dict:
 
 
 def _pvtol_team() -> dict:
-    """A ring of 5 PVTOLs (a leader, K_d, varied gains), 2 lone PVTOLs and 2 lone carts."""
+    """A ring of 5 PVTOLs (a leader, K_d, varied gains), 3 lone PVTOLs and 2 lone carts."""
     team = [
         _pvtol("a0", 0),
         _pvtol("a1", 1, k2=5.0, k3=1.2),
@@ -72,6 +89,7 @@ def _pvtol_team() -> dict:
     alone = [
         _pvtol("b", 5, goal={"z": [0.5, -1.0]}, K_z=3.0, K_v=0.2),
         _pvtol("c", 6, goal={"z": [-1.0, 0.0]}, K_z=[[2.0, 0.0], [0.0, 1.0]], k2=4.0),
+        _pvtol("g", 7, goal={"z": [0.3, 0.4]}, K_z=1.5),
         _cart("d", 0, goal={"z": [1.5]}, K_z=20.0),
         _cart("e", 1, goal={"z": [-0.5]}, K_z=10.0, K_d=0.3),
     ]
@@ -96,7 +114,7 @@ def _pvtol_team() -> dict:
 
 
 def _cart_team() -> dict:
-    """Three cart–pendulums and a point-mass leader in a line (Valk & Keviczky 2018), one alone."""
+    """Three cart–pendulums and a point-mass leader in a line (Valk & Keviczky 2018), two alone."""
     carts = [_cart("D", 0), _cart("E", 1, K_d=0.2), _cart("G", 2, K_v=0.1)]
     return {
         "name": "cart_group_test",
@@ -111,6 +129,7 @@ def _cart_team() -> dict:
                 "controller": {"type": "passive", "K_v": 15.0},
             },
             _cart("H", 3, goal={"z": [0.7]}, K_z=15.0),
+            _cart("I", 4, goal={"z": [-0.2]}, K_z=5.0, K_d=0.1),
         ],
         "graph": {
             "edges": [
@@ -124,342 +143,313 @@ def _cart_team() -> dict:
     }
 
 
-@pytest.fixture(scope="module")
-def pvtol_team():
-    return scenario_from_dict(_pvtol_team())
+def _team(make: Any) -> _Team:
+    scenario = scenario_from_dict(make())
+    return _Team(scenario.agents, scenario.options, scenario.avoidance, scenario.graph)
 
 
-@pytest.fixture(scope="module")
-def cart_team():
-    return scenario_from_dict(_cart_team())
+def _underactuated(agent: Any) -> bool:
+    return isinstance(agent.model, (PvtolModel, CartPendulumModel))
 
 
-def _offsets(agents: list[Any]) -> list[int]:
-    return [int(o) for o in np.cumsum([0] + [2 * a.model.n for a in agents])[:-1]]
-
-
-def _group(agents: list[Any], rows: list[int], dim: int | None = None) -> UnderactuatedGroup:
-    offsets = _offsets(agents)
-    index = {a.name: i for i, a in enumerate(agents)}
-    return UnderactuatedGroup(
-        [agents[i] for i in rows], rows, [offsets[i] for i in rows], index, dim
-    )
-
-
-def _random_x(agents: list[Any], rng: np.random.Generator) -> np.ndarray:
-    """Random (q, p) of every agent, inside the designs' domains."""
-    parts = []
-    for agent in agents:
+def _random_x(team: _Team, rng: np.random.Generator) -> np.ndarray:
+    """Random (q, p̃) of every agent, inside the designs' domains."""
+    x = team.initial_state()
+    for agent, (sq, sp) in zip(team.agents, team.slices, strict=True):
         if isinstance(agent.model, PvtolModel):
-            q = np.r_[rng.normal(0.0, 2.0, 2), rng.uniform(-1.4, 1.4)]
+            x[sq] = np.r_[rng.normal(0.0, 2.0, 2), rng.uniform(-1.4, 1.4)]
         elif isinstance(agent.model, CartPendulumModel):
-            q = np.r_[rng.uniform(-1.2, 1.2), rng.normal(0.0, 2.0)]
+            x[sq] = np.r_[rng.uniform(-1.2, 1.2), rng.normal(0.0, 2.0)]
         else:
-            q = rng.normal(0.0, 1.0, agent.model.n)
-        parts += [q, rng.normal(0.0, 1.0, agent.model.n - agent.model.k)]
-    return np.concatenate(parts)
+            x[sq] = rng.normal(0.0, 1.0, agent.model.n)
+        x[sp] = rng.normal(0.0, 1.0, agent.model.n - agent.model.k)
+    return x
 
 
-def _per_agent(agents: list[Any], x: np.ndarray) -> dict[str, Any]:
-    """Every agent's PerAgentGroup, its state and the team's z from the per-agent controllers."""
-    offsets = _offsets(agents)
-    index = {a.name: i for i, a in enumerate(agents)}
-    singles = [PerAgentGroup(a, i, offsets[i], index) for i, a in enumerate(agents)]
-    states = [g.evaluate(x) for g in singles]
-    dims = [a.controller.variable.dim for a in agents if getattr(a.controller, "cooperative", 0)]
-    z = np.full((len(agents), max(dims, default=0)), np.nan)
-    for i, (agent, state) in enumerate(zip(agents, states, strict=True)):
-        if getattr(agent.controller, "cooperative", False):
-            z[i] = agent.controller.compute_cooperative_variable(state.q)
-    return {"groups": singles, "states": states, "z": z}
-
-
-def _close(actual: Any, expected: Any, tol: float = TOL, scale: float | None = None) -> None:
+def _close(name: str, actual: Any, expected: Any, scale: float | None = None) -> None:
+    """|actual - expected| ≤ TOL · scale (default: max(1, |expected|)); records the worst."""
     actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
-    assert actual.shape == expected.shape
+    assert actual.shape == expected.shape, name
     if scale is None:
         scale = max(1.0, float(np.max(np.abs(expected), initial=0.0)))
-    assert float(np.max(np.abs(actual - expected), initial=0.0)) <= tol * scale
+    error = float(np.max(np.abs(actual - expected), initial=0.0)) / scale
+    WORST[name] = max(WORST.get(name, 0.0), error)
+    assert error <= TOL, f"{name}: {error:.3g}"
 
 
-def _matching_pieces(agent: Any, state: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The per-agent kinetic and potential matching vectors before F^⊥ (ida_pbc.py's formulas)."""
-    law = agent.controller.law if hasattr(agent.controller, "law") else agent.controller
-    M_d, w, kinetic_d = law.desired_kinetic(state)
-    kinetic = state.S.T @ (2.0 * (state.dH_dq - state.dV_dq))
-    kinetic = kinetic - law._shaped(state, M_d, state.S.T @ (2.0 * kinetic_d))
-    kinetic = kinetic - 2.0 * state.Y @ state.nu + 2.0 * law.interconnection_for(state) @ w
-    gradient = law.desired_potential_gradient(state.q, None)
-    potential = state.S.T @ state.dV_dq - law._shaped(state, M_d, state.S.T @ gradient)
-    return kinetic, potential
+def _alone(team: _Team, x: np.ndarray) -> dict[str, Any]:
+    """Each agent alone: its reduced state, its z (team members) and its neighbours' z."""
+    states = [team.reduce(i, x) for i in range(len(team.agents))]
+    z = {
+        team.agents[i].name: team.agents[i].controller.compute_cooperative_variable(states[i].q)
+        for i in team.cooperative
+    }
+    z_rows = np.full((len(team.agents), team.dim), np.nan)
+    for name, value in z.items():
+        z_rows[team.index[name]] = value
+    return {"states": states, "z": z, "z_rows": z_rows}
 
 
-def _compare(agents: list[Any], rows: list[int], seeds: range) -> None:
-    group = _group(agents, rows)
+def _own_tau(team: _Team, i: int, state: Any, mode: Any, z: dict[str, np.ndarray]) -> np.ndarray:
+    controller = team.agents[i].controller
+    if i in team.cooperative:
+        neighbours = {name: z[name] for name in controller.neighbours}
+        return controller.compute_input(state, mode, neighbours)
+    return controller.compute_input(state, mode)
+
+
+def _compare(make: Any, seeds: range) -> list[FamilyGroup]:
+    """Every group of ``build_groups("always")`` against its members alone at random states."""
+    team = _team(make)
+    groups = team.build_groups("always")
+    for group in groups:
+        if any(_underactuated(agent) for agent in group.agents):
+            assert isinstance(group, FamilyGroup), group.names
     for seed in seeds:
-        x = _random_x(agents, np.random.default_rng(seed))
-        reference = _per_agent(agents, x)
-        singles = [reference["groups"][i] for i in rows]
-        states = [reference["states"][i] for i in rows]
-        z_team = reference["z"]
-        state = group.evaluate(x)
-        modes = group.initial_modes(0.0, state)
-        assert modes == [g.initial_modes(0.0, s)[0] for g, s in zip(singles, states, strict=True)]
-        _close(group.positions(state), np.array([s.q for s in states]))
-        qdot, nu = group.velocities(state)
-        _close(qdot, np.array([s.qdot for s in states]))
-        _close(nu, np.array([s.nu for s in states]))
-        _close(group.reduced_momenta(state), np.array([s.p_t for s in states]))
-        _close(group.momenta(state), np.array([s.p for s in states]))
-        z = group.cooperative_variables(state)
-        if group.cooperative:
-            assert z is not None
-            expected_z = z_team[rows]
-            np.testing.assert_array_equal(np.isnan(z), np.isnan(expected_z))
-            _close(np.nan_to_num(z), np.nan_to_num(expected_z))
-        else:
-            assert z is None
-        tau = np.array(
-            [g.inputs(s, [None], z_team, 0.0)[0] for g, s in zip(singles, states, strict=True)]
-        )
-        _close(group.inputs(state, modes, z_team, 0.0), tau)
-        # The plant under the per-agent τ, against the model's own right-hand side.
-        qdot, p_dot = group.dynamics(state, tau)
-        for j, (single, s) in enumerate(zip(singles, states, strict=True)):
-            q_ref, p_ref = single.dynamics(s, tau[j : j + 1])
-            _close(qdot[j], q_ref[0])
-            _close(p_dot[j], p_ref[0])
-        H_d, V_d = group.energies(state, modes)
-        energies = [g.energies(s, [None]) for g, s in zip(singles, states, strict=True)]
-        _close(H_d, np.array([e[0][0] for e in energies]))
-        _close(V_d, np.array([e[1][0] for e in energies]))
-        np.testing.assert_array_equal(
-            group.branch_codes(modes), [g.branch_codes([None])[0] for g in singles]
-        )
-        np.testing.assert_array_equal(
-            group.residuals(state),
-            [g.residuals(s)[0] for g, s in zip(singles, states, strict=True)],
-        )
-        # Matching: the vectors before F^⊥, F^⊥ itself (up to sign), and the logged number.
-        kinetic, potential, annihilator = group.matching_terms(state)
-        scales = []
-        for j, (i, s) in enumerate(zip(rows, states, strict=True)):
-            k_ref, v_ref = _matching_pieces(agents[i], s)
-            _close(kinetic[j], k_ref)
-            _close(potential[j], v_ref)
-            basis = null_space(s.F_t.T).T[0]
-            _close(annihilator[j] * np.sign(annihilator[j] @ basis), basis)
-            scales.append(max(1.0, float(np.max(np.abs(np.r_[k_ref, v_ref])))))
-        expected = [g.matching(s, [None])[0] for g, s in zip(singles, states, strict=True)]
-        matching = group.matching(state, modes)
-        for j, value in enumerate(expected):
-            _close(matching[j], value, scale=scales[j])
-        # Scatter: the team derivative's slices of the members.
-        dx = np.full(x.size, np.nan)
-        group.write(dx, qdot, p_dot)
-        for j, single in enumerate(singles):
-            reference_dx = np.full(x.size, np.nan)
-            single.write(reference_dx, qdot[j : j + 1], p_dot[j : j + 1])
-            where = ~np.isnan(reference_dx)
-            np.testing.assert_array_equal(dx[where], reference_dx[where])
+        x = _random_x(team, np.random.default_rng(seed))
+        alone = _alone(team, x)
+        for group in groups:
+            rows = group.members.tolist()
+            states = [alone["states"][i] for i in rows]
+            modes_alone = [
+                team.agents[i].controller.initial_mode(0.0, s)
+                for i, s in zip(rows, states, strict=True)
+            ]
+            state = group.evaluate(x)
+            modes = group.initial_modes(0.0, state)
+            _close("q", group.positions(state), np.array([s.q for s in states]))
+            _close("p", group.momenta(state), np.array([s.p for s in states]))
+            z = group.cooperative_variables(state)
+            if group.cooperative:
+                _close("z", z, alone["z_rows"][rows])
+            tau = group.inputs(state, modes, alone["z_rows"], 0.0)
+            own = [
+                _own_tau(team, i, s, m, alone["z"])
+                for i, s, m in zip(rows, states, modes_alone, strict=True)
+            ]
+            _close("tau", tau, np.array(own))
+            qdot, p_dot = group.dynamics(state, tau)
+            for j, (i, s) in enumerate(zip(rows, states, strict=True)):
+                q_ref, p_ref = team.agents[i].model.dynamics(s, np.asarray(own[j]))
+                _close("qdot", qdot[j], q_ref)
+                _close("p_t_dot", p_dot[j], p_ref)
+            H_d, V_d = group.energies(state, modes)
+            energies = [
+                team.agents[i].controller.compute_energy(s, m)
+                for i, s, m in zip(rows, states, modes_alone, strict=True)
+            ]
+            _close("H_d", H_d, [e.H_d for e in energies])
+            _close("V_d", V_d, [e.V_d for e in energies])
+            np.testing.assert_array_equal(
+                group.branch_codes(modes),
+                [
+                    team.agents[i].controller.branch_code(m)
+                    for i, m in zip(rows, modes_alone, strict=True)
+                ],
+            )
+            if not all(_underactuated(agent) for agent in group.agents):
+                continue
+            # Matching: the residual vectors of the stacked law and the logged number.
+            kinetic, potential = group.controller.compute_matching_residuals(state, modes)
+            logged = group.matching(state, modes)
+            for j, (i, s, m) in enumerate(zip(rows, states, modes_alone, strict=True)):
+                k_ref, v_ref = team.agents[i].controller.compute_matching_residuals(s, m)
+                _close("matching", kinetic[j], k_ref)
+                _close("matching", potential[j], v_ref)
+                _close("matching", logged[j], np.max(np.abs(np.r_[k_ref, v_ref])))
+    return groups
 
 
-def test_pvtol_team_and_loners_match_the_per_agent_path(pvtol_team):
-    """Ring members (a leader, K_d, a goal, K_v, varied g, ε, k's) and PVTOLs in no team."""
-    agents = pvtol_team.agents
-    assert all(UnderactuatedGroup.accepts(a) for a in agents)
-    _compare(agents, list(range(7)), range(6))
+def test_pvtol_team_and_loners_equal_each_member_alone():
+    """Ring members (a leader, K_d, a goal, K_v, varied g, ε, k's), loners, carts."""
+    groups = _compare(_pvtol_team, range(6))
+    names = sorted(tuple(g.names) for g in groups)
+    assert names == [("a0", "a1", "a2", "a4"), ("a3",), ("b", "c", "g"), ("d", "e")]
+    ring = next(g for g in groups if g.names[0] == "a0")
+    # Mixed parameters: the stacked model and design carry the batch axis [N].
+    assert np.shape(ring.model.parameters.epsilon) == (4,)
+    assert np.shape(ring.controller.law.design.k1) == (4,)
+    # One design per member, shared by the law, its potential and the team's z.
+    design = ring.controller.law.design
+    assert ring.controller.variable.design is design
+    assert ring.controller.law.potential.design is design
 
 
-def test_cart_pendulums_match_the_per_agent_path(pvtol_team, cart_team):
-    """A team next to a point mass (its z read from the team rows), and groups of loners."""
-    agents = cart_team.agents
-    assert [UnderactuatedGroup.accepts(a) for a in agents] == [True, True, True, False, True]
-    _compare(agents, [0, 1, 2, 4], range(6))
-    _compare(agents, [4, 1], range(3))
-    _compare(pvtol_team.agents, [7, 8], range(4))
-    assert not _group(pvtol_team.agents, [7, 8]).cooperative
+def test_cart_pendulum_team_and_loners_equal_each_member_alone():
+    """A team next to a point mass (its z read from the team rows) and lone carts."""
+    groups = _compare(_cart_team, range(6))
+    names = sorted(tuple(g.names) for g in groups)
+    assert names == [("D", "E", "G"), ("F",), ("H", "I")]
 
 
-def test_subgroups_match_the_per_agent_path(pvtol_team):
-    """Only team members, out of team order; only loners."""
-    agents = pvtol_team.agents
-    _compare(agents, [3, 0, 4], range(3))
-    _compare(agents, [6, 5], range(3))
-    group = _group(agents, [6, 5])
-    assert not group.cooperative and group.network is None
-
-
-def test_matching_residuals_that_do_not_vanish(pvtol_team):
-    """A plant whose g, ε differ from its design's: the residuals are O(1) and still agree."""
-    data = _pvtol_team()
-    scenario = scenario_from_dict(data)
-    agents = scenario.agents
-    for agent in agents[:3]:
+def test_matching_residuals_that_do_not_vanish():
+    """Plants whose g, ε (a, b) differ from their designs': O(1) residuals that still agree."""
+    team = _team(_pvtol_team)
+    for agent in team.agents[5:8]:
         agent.model.parameters = PvtolParameters(gravity=7.0, epsilon=0.15)
-    for agent in agents[7:]:
+    for agent in team.agents[8:]:
         agent.model.a = 2.0 * agent.model.a
         agent.model.b = 1.3 * agent.model.b
-    group = _group(agents, [0, 1, 2, 3])
-    carts = _group(agents, [7, 8])
-    for seed in range(3):
-        x = _random_x(agents, np.random.default_rng(seed))
-        reference = _per_agent(agents, x)
-        for g, rows in ((group, [0, 1, 2, 3]), (carts, [7, 8])):
-            state = g.evaluate(x)
-            expected = [
-                reference["groups"][i].matching(reference["states"][i], [None])[0] for i in rows
-            ]
-            assert min(expected[:2]) > 1e-2
-            _close(g.matching(state, [None] * len(rows)), expected)
-        _compare(agents, [0, 1, 2, 3], range(seed, seed + 1))
-        _compare(agents, [7, 8], range(seed, seed + 1))
+    groups = [g for g in team.build_groups("always") if g.names[0] in ("b", "d")]
+    assert [g.names for g in groups] == [["b", "c", "g"], ["d", "e"]]
+    for seed in range(4):
+        x = _random_x(team, np.random.default_rng(seed))
+        for group in groups:
+            state = group.evaluate(x)
+            modes = group.initial_modes(0.0, state)
+            kinetic, potential = group.controller.compute_matching_residuals(state, modes)
+            for j, i in enumerate(group.members.tolist()):
+                own = team.agents[i].controller.compute_matching_residuals(team.reduce(i, x))
+                scale = max(1.0, float(np.max(np.abs(np.r_[own.kinetic, own.potential]))))
+                _close("matching (unmatched)", kinetic[j], own.kinetic, scale)
+                _close("matching (unmatched)", potential[j], own.potential, scale)
+            assert np.min(np.abs(potential)) > 1e-2
 
 
-def test_states_are_independent(pvtol_team):
-    """A state evaluated before another still gives its own numbers (per-state caches)."""
-    agents = pvtol_team.agents
-    rows = list(range(7))
-    group = _group(agents, rows)
-    x1 = _random_x(agents, np.random.default_rng(10))
-    x2 = _random_x(agents, np.random.default_rng(11))
+def test_the_design_annihilator_is_the_generic_one_up_to_sign():
+    """F^⊥ of the design, normalised, against scipy's null space and the batched SVD."""
+    team = _team(_pvtol_team)
+    for group in team.build_groups("always"):
+        law = getattr(group.controller, "law", group.controller)
+        for seed in range(3):
+            state = group.evaluate(_random_x(team, np.random.default_rng(seed)))
+            design = law.compute_annihilator(state)  # [N, 1, n]
+            generic = IdaPbcController.compute_annihilator(law, state)  # batched SVD
+            assert design.shape == generic.shape == (len(group), 1, group.n)
+            for j, i in enumerate(group.members.tolist()):
+                alone = team.agents[i].model.reduce(state.q[j], state.p_t[j])
+                basis = null_space(alone.F_t.T).T
+                for rows in (design[j], generic[j]):
+                    _close("annihilator", rows * np.sign(np.sum(rows * basis)), basis)
+
+
+def test_states_are_independent():
+    """A state evaluated before another still gives its own numbers (no cache between calls)."""
+    team = _team(_pvtol_team)
+    group = next(g for g in team.build_groups("always") if g.names[0] == "b")
+    x1 = _random_x(team, np.random.default_rng(10))
+    x2 = _random_x(team, np.random.default_rng(11))
     first, second = group.evaluate(x1), group.evaluate(x2)
-    for state, x in ((second, x2), (first, x1)):
-        reference = _per_agent(agents, x)
-        tau = [
-            reference["groups"][i].inputs(reference["states"][i], [None], reference["z"], 0.0)[0]
-            for i in rows
-        ]
-        _close(group.inputs(state, [None] * 7, reference["z"], 0.0), np.array(tau))
+    for state, x in ((second, x2), (first, x1), (second, x2)):
+        tau = group.inputs(state, None, None, 0.0)
+        for j, i in enumerate(group.members.tolist()):
+            _close("tau", tau[j], team.agents[i].controller.compute_input(team.reduce(i, x)))
 
 
-def test_locality_non_neighbour_z_changes_nothing(pvtol_team):
+def test_locality_non_neighbour_z_changes_nothing():
     """A member's τ reads its neighbours' z rows only."""
-    agents = pvtol_team.agents
-    group = _group(agents, list(range(7)))
-    x = _random_x(agents, np.random.default_rng(3))
-    z = _per_agent(agents, x)["z"]
+    team = _team(_pvtol_team)
+    group = next(g for g in team.build_groups("always") if g.names[0] == "a0")
+    assert group.names == ["a0", "a1", "a2", "a4"]
+    x = _random_x(team, np.random.default_rng(3))
+    z = _alone(team, x)["z_rows"]
     state = group.evaluate(x)
     modes = group.initial_modes(0.0, state)
     tau = group.inputs(state, modes, z, 0.0)
-    assert set(agents[0].controller.neighbours) == {"a1", "a4"}
+    assert set(team.agents[0].controller.neighbours) == {"a1", "a4"}
     moved = z.copy()
-    moved[2] += 5.0  # a2: not a neighbour of a0
+    moved[2] += 5.0  # a2: a neighbour of a1 (and a3), not of a0 or a4
     moved[5:] = 1e9  # rows of agents in no team
     changed = group.inputs(group.evaluate(x), modes, moved, 0.0)
-    np.testing.assert_array_equal(changed[0], tau[0])
-    np.testing.assert_array_equal(changed[4], tau[4])
-    np.testing.assert_array_equal(changed[5:], tau[5:])
-    assert not np.allclose(changed[1], tau[1]) and not np.allclose(changed[3], tau[3])
+    np.testing.assert_array_equal(changed[0], tau[0])  # a0
+    np.testing.assert_array_equal(changed[3], tau[3])  # a4
+    assert not np.allclose(changed[1], tau[1])
     moved = z.copy()
-    moved[1] += 0.5  # a neighbour of a0
+    moved[1] += 0.5  # a1: a neighbour of a0
     assert not np.allclose(group.inputs(state, modes, moved, 0.0)[0], tau[0])
 
 
-def test_the_scenario_files_are_accepted():
-    """The built-in PVTOL and cart–pendulum scenarios, alone and in teams."""
-    expected = {
-        "pvtol_hover.yaml": {"pvtol"},
-        "cart_pendulum_upright.yaml": {"pendulum"},
-        "valk2018_pendulums.yaml": {"D", "E"},
-        "pvtol_arms_docking.yaml": {"pvtol"},
+def _reacting_pvtols() -> dict:
+    """Three PVTOLs crossing, each reacting to the others' sensed repulsion (sampled mode)."""
+    urdf = str(ROOT / "urdf" / "pvtol" / "pvtol.urdf")
+    geometry = {"geometry": {"urdf": urdf, "joints": ["x_joint", "z_joint", "pitch_joint"]}}
+    starts = [[-1.2, 0.0, 0.0], [1.2, 0.05, 0.0], [0.0, 1.0, 0.1]]
+    goals = [[1.2, 0.05], [-1.2, 0.0], [0.0, -0.8]]
+    return {
+        "name": "reacting_pvtols",
+        "duration": 1.5,
+        "control_rate": 100,
+        "avoidance": {
+            "gain": 0.05,
+            "influence_distance": 0.6,
+            "safety_margin": 0.02,
+            "agents": {name: geometry for name in ("a", "b", "c")},
+        },
+        "agents": [
+            {
+                **_pvtol(name, i, goal={"z": goal}, K_z=1.0 + 0.2 * i),
+                "initial": {"q": start},
+            }
+            for i, (name, start, goal) in enumerate(zip("abc", starts, goals, strict=True))
+        ],
     }
-    for name, accepted in expected.items():
-        scenario = load_scenario(SCENARIOS / name)
-        assert {a.name for a in scenario.agents if UnderactuatedGroup.accepts(a)} == accepted
 
 
-def test_accepts_refuses_what_it_cannot_batch():
-    """Repulsion, another z, a subclass, a replaced design method, a foreign model."""
-    scenario = scenario_from_dict(_pvtol_team())
-    agents = scenario.agents
-    assert all(UnderactuatedGroup.accepts(a) for a in agents)
-    agents[0].controller.attach_repulsion(RepulsionPotential(3))
-    agents[5].controller.attach_repulsion(RepulsionPotential(3))
-    assert not UnderactuatedGroup.accepts(agents[0]) and not UnderactuatedGroup.accepts(agents[5])
-    # Another cooperative variable than the design's.
-    team = agents[1].controller
-    other = CooperativeController(team.law, CoordinateVariable(3, [0, 1]), team.coupling)
-    assert not UnderactuatedGroup.accepts(dataclasses.replace(agents[1], controller=other))
-    # A subclass of the law (it may change anything).
-
-    class Tuned(PvtolController):
-        pass
-
-    law = agents[6].controller
-    tuned = Tuned(agents[6].model, [0.0, 0.0], 1.0, 2.0)
-    assert UnderactuatedGroup.accepts(
-        dataclasses.replace(agents[6], controller=PvtolController(agents[6].model, [0, 0], 1, 2))
+def test_reacting_pvtols_run_in_a_family_group_as_alone():
+    """The sensed repulsion enters the stacked law through the avoidance arrays (RepulsionRows)."""
+    runs = {}
+    for batch in ("never", "always"):
+        scenario = scenario_from_dict(_reacting_pvtols())
+        team = _Team(scenario.agents, scenario.options, scenario.avoidance, scenario.graph)
+        kinds = {type(g).__name__ for g in team.build_groups(batch)}
+        assert kinds == ({"FamilyGroup"} if batch == "always" else {"PerAgentGroup"})
+        runs[batch] = simulate(
+            scenario.agents,
+            dataclasses.replace(scenario.options, batch=batch),
+            avoidance=scenario.avoidance,
+        )
+    reference, batched = runs["never"], runs["always"]
+    assert reference.failure is None and batched.failure is None
+    assert np.nanmin(reference.avoidance.min_distance) < 0.6  # the fields acted
+    worst = 0.0
+    for name, log in reference.agents.items():
+        for key in ("q", "nu", "tau", "H_d", "V_d", "matching_residual"):
+            difference = np.max(np.abs(getattr(batched.agents[name], key) - getattr(log, key)))
+            worst = max(worst, float(difference))
+            assert difference <= 1e-9, (name, key, difference)
+    # The repulsion is not matched: the logged residual shows it, in both runs alike.
+    assert np.nanmax(reference.agents["a"].matching_residual) > 1e-6
+    np.testing.assert_allclose(
+        batched.avoidance.min_distance, reference.avoidance.min_distance, rtol=0, atol=1e-9
     )
-    assert not UnderactuatedGroup.accepts(dataclasses.replace(agents[6], controller=tuned))
-    # A design method replaced on the instance.
-    law.design.interconnection = lambda state: np.zeros((3, 3))
-    assert not UnderactuatedGroup.accepts(agents[6])
-    # The law of another model instance than the agent's.
-    assert not UnderactuatedGroup.accepts(dataclasses.replace(agents[2], model=PvtolModel()))
-    # Other models.
-    cart = scenario_from_dict(_cart_team()).agents
-    assert not UnderactuatedGroup.accepts(cart[3])
-    with pytest.raises(ValueError, match="not an agent"):
-        _group(agents, [1, 6])
-
-
-def test_one_model_class_and_one_l_per_group(pvtol_team, cart_team):
-    """PVTOLs and carts cannot share arrays; the team's ℓ must be the design's."""
-    with pytest.raises(ValueError, match="one model class"):
-        _group(pvtol_team.agents, [5, 7])
-    with pytest.raises(ValueError, match="ℓ"):
-        _group(pvtol_team.agents, [0, 1], dim=3)
-    with pytest.raises(ValueError, match="index"):
-        UnderactuatedGroup([pvtol_team.agents[0]], [0], [0])
-    _group(cart_team.agents, [0, 1], dim=1)
-
-
-def test_avoidance_members_must_not_react(pvtol_team):
-    """Members may be obstacles to others, but a reacting member is refused."""
-
-    class Avoidance:
-        repulsions: list[Any] = [None] * 9
-
-    group = _group(pvtol_team.agents, [1, 2])
-    group.attach_avoidance(Avoidance())
-    Avoidance.repulsions = [None, None, RepulsionPotential(3)] + [None] * 6
-    with pytest.raises(ValueError, match="a2"):
-        group.attach_avoidance(Avoidance())
+    WORST["run reacting"] = worst
 
 
 @pytest.mark.parametrize("make", [_pvtol_team, _cart_team])
 def test_batched_run_equals_the_per_agent_run(make, monkeypatch):
-    """The whole sampled run: per-agent (batch = never, the reference) against the groups."""
+    """The whole sampled run: batch = never (each agent alone) against batch = always."""
     scenario = scenario_from_dict(make())
     options = dataclasses.replace(scenario.options, substeps=2)
     reference = simulate(
         scenario.agents, dataclasses.replace(options, batch="never"), graph=scenario.graph
     )
     original = _Team.build_groups
-    seen: list[str] = []
+    seen: list[tuple[str, bool]] = []
 
     def spied(self: _Team, batch: str = "auto") -> list[AgentGroup]:
         groups = original(self, batch)  # the simulator's own grouping
-        seen.extend(type(g).__name__ for g in groups)
+        seen.extend((type(g).__name__, all(_underactuated(a) for a in g.agents)) for g in groups)
         return groups
 
     monkeypatch.setattr(_Team, "build_groups", spied)
     batched = simulate(
         scenario.agents, dataclasses.replace(options, batch="always"), graph=scenario.graph
     )
-    assert "UnderactuatedGroup" in seen
+    assert ("FamilyGroup", True) in seen
+    assert all(kind == "FamilyGroup" for kind, underactuated in seen if underactuated)
     assert reference.failure is None and batched.failure is None
     moved = max(np.max(np.abs(log.q[-1] - log.q[0])) for log in reference.agents.values())
     assert moved > 1e-2
+    worst = 0.0
     for name, log in reference.agents.items():
         other = batched.agents[name]
         for key in ("q", "nu", "p_t", "p", "tau", "H_d", "V_d"):
-            np.testing.assert_allclose(
-                getattr(other, key), getattr(log, key), rtol=0, atol=1e-9, err_msg=key
-            )
+            difference = np.max(np.abs(getattr(other, key) - getattr(log, key)))
+            worst = max(worst, float(difference))
+            assert difference <= 1e-9, (name, key, difference)
         np.testing.assert_array_equal(other.branch, log.branch)
         np.testing.assert_allclose(other.matching_residual, log.matching_residual, atol=1e-9)
         if log.z is not None:
             np.testing.assert_allclose(other.z, log.z, rtol=0, atol=1e-9)
     np.testing.assert_allclose(batched.team.coupling, reference.team.coupling, rtol=1e-9)
+    WORST[f"run {make.__name__}"] = worst

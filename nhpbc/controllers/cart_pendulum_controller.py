@@ -30,7 +30,11 @@ _W = np.array([[0.0, -1.0], [1.0, 0.0]])
 
 
 class CartPendulumDesign(UnderactuatedDesign):
-    """Closed forms of the design for gains k and m₂₂⁰."""
+    """Closed forms of the design for gains k and m₂₂⁰.
+
+    Methods take q [..., 2]; the gains (and the design's copies of a, b, L)
+    may be arrays [N] after :func:`nhpbc.batching.stack`.
+    """
 
     def __init__(self, model: CartPendulumModel, k: float, m22: float, field: str) -> None:
         self.a, self.b, self.L = model.a, model.b, model.parameters.length
@@ -38,56 +42,68 @@ class CartPendulumDesign(UnderactuatedDesign):
         self.m22 = check_positive(m22, f"{field}.m22")
 
     def desired_inertia(self, q: Array) -> tuple[Array, Array]:
-        """M_d(φ) and ∂M_d/∂φ."""
+        """M_d(φ) [..., 2, 2] and ∂M_d/∂q [..., 2, 2, 2] (only the φ column is non-zero)."""
         k, b = self.k, self.b
-        c, s = np.cos(q[0]), np.sin(q[0])
-        M_d = np.array(
-            [
-                [k * b * b * c**3 / 3.0, -k * b * c * c / 2.0],
-                [-k * b * c * c / 2.0, k * c + self.m22],
-            ]
-        )
-        dM = np.zeros((2, 2, 2))
-        dM[:, :, 0] = np.array([[-k * b * b * c * c * s, k * b * c * s], [k * b * c * s, -k * s]])
+        phi = q[..., 0]
+        c, s = np.cos(phi), np.sin(phi)
+        M_d = np.empty(phi.shape + (2, 2))
+        M_d[..., 0, 0] = k * b * b * c**3 / 3.0
+        M_d[..., 0, 1] = M_d[..., 1, 0] = -k * b * c * c / 2.0
+        M_d[..., 1, 1] = k * c + self.m22
+        dM = np.zeros(phi.shape + (2, 2, 2))
+        dM[..., 0, 0, 0] = -k * b * b * c * c * s
+        dM[..., 0, 1, 0] = dM[..., 1, 0, 0] = k * b * c * s
+        dM[..., 1, 1, 0] = -k * s
         return M_d, dM
 
     def interconnection(self, state: ReducedState) -> Array:
-        """J = (wᵀ α₁) W."""
-        c, s = np.cos(state.q[0]), np.sin(state.q[0])
+        """J = (wᵀ α₁) W [..., 2, 2]."""
+        phi = state.q[..., 0]
+        c, s = np.cos(phi), np.sin(phi)
         gamma1 = -self.k * self.b * self.b * c**3 / 6.0
-        alpha = -(gamma1 / 2.0) * self.k * s * np.array([-self.b * c, 1.0])
+        coefficient = -(gamma1 / 2.0) * self.k * s  # α₁ = coefficient (-b c, 1)
         M_d, _ = self.desired_inertia(state.q)
         w = solve(M_d, state.p_t)
-        return float(w @ alpha) * _W
+        along = coefficient * (-self.b * c) * w[..., 0] + coefficient * w[..., 1]
+        return along[..., None, None] * _W  # type: ignore[no-any-return]
 
-    def shaping_value(self, q: Array) -> float:
-        """V_s = 3a / (k b² cos² φ)."""
-        return float(3.0 * self.a / (self.k * self.b * self.b * np.cos(q[0]) ** 2))
+    def shaping_value(self, q: Array) -> Array:
+        """V_s = 3a / (k b² cos² φ) [...]."""
+        return 3.0 * self.a / (self.k * self.b * self.b * np.cos(q[..., 0]) ** 2)  # type: ignore[no-any-return]
 
     def shaping_gradient(self, q: Array) -> Array:
-        """∂V_s/∂φ = 6a sin φ / (k b² cos³ φ)."""
-        c, s = np.cos(q[0]), np.sin(q[0])
-        return np.array([6.0 * self.a * s / (self.k * self.b * self.b * c**3), 0.0])
+        """∂V_s/∂q = (6a sin φ / (k b² cos³ φ), 0) [..., 2]."""
+        phi = q[..., 0]
+        gradient = np.zeros(q.shape)
+        scale = 6.0 * self.a / (self.k * self.b * self.b)
+        gradient[..., 0] = scale * np.sin(phi) / np.cos(phi) ** 3
+        return gradient
 
     def cooperative_variable(self, q: Array) -> tuple[Array, Array]:
-        """z(q) [1] and Ψ [2, 1]."""
-        c = np.cos(q[0])
-        sec, tan = 1.0 / c, np.tan(q[0])
+        """z(q) [..., 1] and Ψ [..., 2, 1]."""
+        phi = q[..., 0]
+        sec, tan = 1.0 / np.cos(phi), np.tan(phi)
         ratio = 6.0 * self.L * self.m22 / self.k
-        z = q[1] + 3.0 * self.L * np.log(sec + tan) + ratio * tan
-        Psi = np.array([[3.0 * self.L * sec + ratio * sec * sec], [1.0]])
-        return np.array([z]), Psi
+        z = q[..., 1] + 3.0 * self.L * np.log(sec + tan) + ratio * tan
+        Psi = np.empty(phi.shape + (2, 1))
+        Psi[..., 0, 0] = 3.0 * self.L * sec + ratio * sec * sec
+        Psi[..., 1, 0] = 1.0
+        return z[..., None], Psi
 
     def annihilator(self, q: Array) -> Array:
-        """F^⊥ = (1, b cos φ)."""
-        return np.array([[1.0, self.b * np.cos(q[0])]])
+        """F^⊥ = (1, b cos φ) [..., 1, 2]."""
+        phi = q[..., 0]
+        rows = np.empty(phi.shape + (1, 2))
+        rows[..., 0, 0] = 1.0
+        rows[..., 0, 1] = self.b * np.cos(phi)
+        return rows
 
     def sample(self, rng: np.random.Generator) -> Array:
         """|φ| < 1.2 rad (the design lives in |φ| < π/2), any x."""
         return np.array([rng.uniform(-1.2, 1.2), rng.uniform(-5.0, 5.0)])
 
     def domain_problem(self, q: Array) -> str | None:
-        """The design (sec φ, tan φ, V_s ∝ 1/cos² φ) needs |φ| < π/2."""
+        """The design (sec φ, tan φ, V_s ∝ 1/cos² φ) needs |φ| < π/2 (one agent)."""
         if abs(q[0]) >= 0.5 * np.pi:
             return f"phi = {q[0]:.4g} rad: the design needs |phi| < pi/2 (the pole above the cart)"
         return None
@@ -131,6 +147,6 @@ class CartPendulumController(UnderactuatedController):
         super().__init__(model, design, goal_z, K_z, K_d, damping, field)
 
     def compute_task_point(self, q: Array) -> Array:
-        """Position of the pole's tip in the vertical plane, (x + L sin φ, L cos φ, 0)."""
+        """The pole's tip in the vertical plane, (x + L sin φ, L cos φ, 0) (one agent)."""
         L = self.design.L  # type: ignore[attr-defined]
         return np.array([q[1] + L * np.sin(q[0]), L * np.cos(q[0]), 0.0])

@@ -48,11 +48,11 @@ DesiredInertiaFunction = Callable[
 
 
 class DesiredKinetic(NamedTuple):
-    """Kinetic part of H_d at one state."""
+    """Kinetic part of H_d at a state, over its batch axes (a constant M_d has none)."""
 
-    M_d: npt.NDArray[np.float64]  #: desired inertia [n - k, n - k]
-    w: npt.NDArray[np.float64]  #: ∂H_d/∂p̃ = M_d⁻¹ p̃ [n - k]
-    gradient: npt.NDArray[np.float64]  #: ∂(½ p̃ᵀ M_d⁻¹ p̃)/∂q at fixed p̃ [n]
+    M_d: npt.NDArray[np.float64]  #: desired inertia [..., n - k, n - k]
+    w: npt.NDArray[np.float64]  #: ∂H_d/∂p̃ = M_d⁻¹ p̃ [..., n - k]
+    gradient: npt.NDArray[np.float64]  #: ∂(½ p̃ᵀ M_d⁻¹ p̃)/∂q at fixed p̃ [..., n]
 
 
 class MatchingResiduals(NamedTuple):
@@ -62,8 +62,8 @@ class MatchingResiduals(NamedTuple):
     constrained space: nothing to match).
     """
 
-    kinetic: Array  #: F̃^⊥ (kinetic terms) [n - k - rank F̃]
-    potential: Array  #: F̃^⊥ (S^T ∂V/∂q - M_d M̃^{-1} S^T ∂V_d/∂q)
+    kinetic: Array  #: F̃^⊥ (kinetic terms) [..., n - k - rank F̃]
+    potential: Array  #: F̃^⊥ (S^T ∂V/∂q - M_d M̃^{-1} S^T ∂V_d/∂q) [..., n - k - rank F̃]
 
 
 class IdaPbcController(Controller):
@@ -281,24 +281,48 @@ class IdaPbcController(Controller):
         w = self.desired_kinetic(state).w
         return -quadratic(self.reduced_damping(state), w)
 
+    def compute_annihilator(self, state: ReducedState) -> Array:
+        """F̃^⊥ [..., n - k - rank F̃, n - k]: orthonormal rows with F̃^⊥ F̃ = 0.
+
+        The generic basis of ker F̃ᵀ from the singular value decomposition
+        (scipy's ``null_space`` for one agent; over a batch the members must
+        share the rank of F̃). Laws that know F^⊥ in closed form override it
+        (:class:`~nhpbc.controllers.underactuated_controller.UnderactuatedController`).
+        """
+        F_t_T = transpose(state.F_t)
+        if F_t_T.ndim == 2:
+            return null_space(F_t_T).T  # type: ignore[no-any-return]
+        _, sigma, V_T = np.linalg.svd(F_t_T, full_matrices=True)
+        # scipy.linalg.null_space's rank: singular values above max(σ) ε max(m, r).
+        tol = np.max(sigma, axis=-1, initial=0.0, keepdims=True) * np.finfo(float).eps
+        ranks = np.sum(sigma > tol * max(F_t_T.shape[-2:]), axis=-1)
+        rank = int(np.max(ranks, initial=0))
+        if np.any(ranks != rank):
+            raise np.linalg.LinAlgError("F̃ changes rank across the batch")
+        return V_T[..., rank:, :]  # type: ignore[no-any-return]
+
     def compute_matching_residuals(
         self, state: ReducedState, mode: Any = None
     ) -> MatchingResiduals:
-        """Residuals of the kinetic and potential matching conditions (docs/theory.md §2)."""
-        F_t = state.F_t
-        annihilator = null_space(F_t.T).T  # F̃^⊥ with F̃^⊥ F̃ = 0
-        if annihilator.shape[0] == 0:
-            empty = np.zeros(0)
-            return MatchingResiduals(empty, empty)
-        S_T = state.S.T
+        """Residuals of the kinetic and potential matching conditions (docs/theory.md §2).
+
+        Over the batch: each residual is [..., n - k - rank F̃] (empty, with
+        the batch axes, when F̃ has full row rank).
+        """
+        annihilator = self.compute_annihilator(state)  # F̃^⊥ with F̃^⊥ F̃ = 0
+        if annihilator.shape[-2] == 0:
+            empty = np.zeros(state.q.shape[:-1] + (0,))
+            return MatchingResiduals(empty, empty.copy())
+        S = state.S
         M_d, w, kinetic_d = self.desired_kinetic(state)
         # ∂(p̃ᵀ M̃⁻¹ p̃)/∂q = 2 (∂H̃/∂q - ∂V/∂q) and ∂(p̃ᵀ M_d⁻¹ p̃)/∂q = 2 kinetic_d.
-        kinetic = S_T @ (2.0 * (state.dH_dq - state.dV_dq))
-        kinetic = kinetic - self._shaped(state, M_d, S_T @ (2.0 * kinetic_d))
-        kinetic = kinetic - 2.0 * state.Y @ state.nu + 2.0 * self.interconnection_for(state) @ w
+        kinetic = mtv(S, 2.0 * (state.dH_dq - state.dV_dq))
+        kinetic = kinetic - self._shaped(state, M_d, mtv(S, 2.0 * kinetic_d))
+        kinetic = kinetic - 2.0 * mv(state.Y, state.nu)
+        kinetic = kinetic + 2.0 * mv(self.interconnection_for(state), w)
         dVd_dq = self.desired_potential_gradient(state.q, mode)
-        potential = S_T @ state.dV_dq - self._shaped(state, M_d, S_T @ dVd_dq)
-        return MatchingResiduals(annihilator @ kinetic, annihilator @ potential)
+        potential = mtv(S, state.dV_dq) - self._shaped(state, M_d, mtv(S, dVd_dq))
+        return MatchingResiduals(mv(annihilator, kinetic), mv(annihilator, potential))
 
     def check_matching(
         self,

@@ -37,7 +37,11 @@ from .underactuated_controller import UnderactuatedController, UnderactuatedDesi
 
 
 class PvtolDesign(UnderactuatedDesign):
-    """The gains k₁, k₂, k₃ and the closed forms that depend only on them."""
+    """The gains k₁, k₂, k₃ and the closed forms that depend only on them.
+
+    Methods take q [..., 3]; the gains (and the design's copies of g and ε)
+    may be arrays [N] after :func:`nhpbc.batching.stack`.
+    """
 
     def __init__(self, model: PvtolModel, k1: float, k2: float, k3: float, field: str) -> None:
         self.eps = model.parameters.epsilon
@@ -52,56 +56,75 @@ class PvtolDesign(UnderactuatedDesign):
             )
 
     def desired_inertia(self, q: Array) -> tuple[Array, Array]:
-        """M_d(θ) and ∂M_d/∂q [3, 3, 3] (only θ)."""
+        """M_d(θ) [..., 3, 3] and ∂M_d/∂q [..., 3, 3, 3] (only the θ column is non-zero)."""
         k1, k3, eps = self.k1, self.k3, self.eps
-        c, s = np.cos(q[2]), np.sin(q[2])
-        M_d = np.array(
-            [
-                [k1 * eps * c * c + k3, k1 * eps * c * s, k1 * c],
-                [k1 * eps * c * s, -k1 * eps * c * c + k3, k1 * s],
-                [k1 * c, k1 * s, self.k2],
-            ]
-        )
-        dM = np.zeros((3, 3, 3))
-        dM[:, :, 2] = np.array(
-            [
-                [-2 * k1 * eps * c * s, k1 * eps * (c * c - s * s), -k1 * s],
-                [k1 * eps * (c * c - s * s), 2 * k1 * eps * c * s, k1 * c],
-                [-k1 * s, k1 * c, 0.0],
-            ]
-        )
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        k1_eps = k1 * eps
+        M_d = np.empty(theta.shape + (3, 3))
+        M_d[..., 0, 0] = k1_eps * c * c + k3
+        M_d[..., 0, 1] = M_d[..., 1, 0] = k1_eps * c * s
+        M_d[..., 0, 2] = M_d[..., 2, 0] = k1 * c
+        M_d[..., 1, 1] = -k1_eps * c * c + k3
+        M_d[..., 1, 2] = M_d[..., 2, 1] = k1 * s
+        M_d[..., 2, 2] = self.k2
+        dM = np.zeros(theta.shape + (3, 3, 3))
+        dM[..., 0, 0, 2] = -2.0 * k1_eps * c * s
+        dM[..., 0, 1, 2] = dM[..., 1, 0, 2] = k1_eps * (c * c - s * s)
+        dM[..., 0, 2, 2] = dM[..., 2, 0, 2] = -k1 * s
+        dM[..., 1, 1, 2] = 2.0 * k1_eps * c * s
+        dM[..., 1, 2, 2] = dM[..., 2, 1, 2] = k1 * c
         return M_d, dM
 
     def interconnection(self, state: ReducedState) -> Array:
-        """J(q, p) (see the module docstring for the sign of J₁)."""
+        """J(q, p) [..., 3, 3] (see the module docstring for the sign of J₁)."""
         M_d, _ = self.desired_inertia(state.q)
         w = solve(M_d, state.p_t)
-        c, s = np.cos(state.q[2]), np.sin(state.q[2])
-        J1 = w @ np.array([2.0 * self.eps * c, 2.0 * self.eps * s, 1.0])
-        J2, J3 = w[1], -w[0]
+        theta = state.q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
+        w0, w1, w2 = w[..., 0], w[..., 1], w[..., 2]
         scale = -0.5 * self.k1 * self.gamma
-        return scale * np.array([[0.0, J1, J2], [-J1, 0.0, J3], [-J2, -J3, 0.0]])
+        J1 = scale * (2.0 * self.eps * (c * w0 + s * w1) + w2)
+        J2, J3 = scale * w1, -scale * w0
+        J = np.zeros(theta.shape + (3, 3))
+        J[..., 0, 1], J[..., 1, 0] = J1, -J1
+        J[..., 0, 2], J[..., 2, 0] = J2, -J2
+        J[..., 1, 2], J[..., 2, 1] = J3, -J3
+        return J
 
     def cooperative_variable(self, q: Array) -> tuple[Array, Array]:
-        """z(q) [2] and Ψ = (∂z/∂q)ᵀ [3, 2]."""
-        c, s = np.cos(q[2]), np.sin(q[2])
+        """z(q) [..., 2] and Ψ = (∂z/∂q)ᵀ [..., 3, 2]."""
+        theta = q[..., 2]
+        c, s = np.cos(theta), np.sin(theta)
         a = self.k3 / self.gamma
         b = (self.k3 - self.k1 * self.eps) / self.gamma
-        z = np.array([q[0] - a * s, q[1] - b * (1.0 - c)])
-        Psi = np.array([[1.0, 0.0], [0.0, 1.0], [-a * c, -b * s]])
+        z = np.empty(q.shape[:-1] + (2,))
+        z[..., 0] = q[..., 0] - a * s
+        z[..., 1] = q[..., 1] - b * (1.0 - c)
+        Psi = np.zeros(theta.shape + (3, 2))
+        Psi[..., 0, 0] = Psi[..., 1, 1] = 1.0
+        Psi[..., 2, 0] = -a * c
+        Psi[..., 2, 1] = -b * s
         return z, Psi
 
-    def shaping_value(self, q: Array) -> float:
-        """V_s = (g/γ)(1 - cos θ)."""
-        return float(self.g / self.gamma * (1.0 - np.cos(q[2])))
+    def shaping_value(self, q: Array) -> Array:
+        """V_s = (g/γ)(1 - cos θ) [...]."""
+        return self.g / self.gamma * (1.0 - np.cos(q[..., 2]))  # type: ignore[no-any-return]
 
     def shaping_gradient(self, q: Array) -> Array:
-        """∂V_s/∂q = (0, 0, (g/γ) sin θ)."""
-        return np.array([0.0, 0.0, self.g / self.gamma * np.sin(q[2])])
+        """∂V_s/∂q = (0, 0, (g/γ) sin θ) [..., 3]."""
+        gradient = np.zeros(q.shape)
+        gradient[..., 2] = self.g / self.gamma * np.sin(q[..., 2])
+        return gradient
 
     def annihilator(self, q: Array) -> Array:
-        """F^⊥ = (cos θ, sin θ, -ε) [1, 3]."""
-        return np.array([[np.cos(q[2]), np.sin(q[2]), -self.eps]])
+        """F^⊥ = (cos θ, sin θ, -ε) [..., 1, 3]."""
+        theta = q[..., 2]
+        rows = np.empty(theta.shape + (1, 3))
+        rows[..., 0, 0] = np.cos(theta)
+        rows[..., 0, 1] = np.sin(theta)
+        rows[..., 0, 2] = -self.eps
+        return rows
 
     def sample(self, rng: np.random.Generator) -> Array:
         """Configurations away from θ = ±π/2 (where M_d stays well conditioned)."""
@@ -159,5 +182,5 @@ class PvtolController(UnderactuatedController):
         super().__init__(model, design, goal_z, K_z, K_d, damping, field)
 
     def compute_task_point(self, q: Array) -> Array:
-        """(x, y, 0) for plots."""
+        """(x, y, 0) for plots (one agent)."""
         return np.array([q[0], q[1], 0.0])

@@ -29,50 +29,59 @@ import numpy.typing as npt
 
 from ..checks import as_matrix, as_vector, check_positive_definite
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
-from ..linalg import solve, solve_columns
+from ..linalg import mtv, mv, quadratic, solve_columns, transpose
 from ..models.model import ConstrainedModel, ReducedState
 from ..potentials.potential import Potential
 from .controller import Array, GoalError
-from .ida_pbc import IdaPbcController
+from .ida_pbc import DesiredInertiaFunction, IdaPbcController, InterconnectionFunction
 
 
 class UnderactuatedDesign(ABC):
-    """The closed forms of one IDA-PBC design (see the module docstring)."""
+    """The closed forms of one IDA-PBC design (see the module docstring).
+
+    The closed forms are written once over leading batch axes
+    (:mod:`nhpbc.batching`): they take q [..., n] (or a reduced state over
+    the batch) and return their results with the same leading axes, and a
+    design's gains may be arrays [N] after :func:`~nhpbc.batching.stack`.
+    Shapes below are ``[..., per member]``; r = n (holonomic agents, S = I).
+    :meth:`sample`, :meth:`domain_problem` and :meth:`attitude_error` are
+    about one agent.
+    """
 
     @abstractmethod
     def desired_inertia(self, q: Array) -> tuple[Array, Array]:
-        """M_d(q) [r, r] and ∂M_d/∂q [r, r, n]."""
+        """M_d(q) [..., r, r] and ∂M_d/∂q [..., r, r, n] (the last axis indexes q)."""
 
     @abstractmethod
     def interconnection(self, state: ReducedState) -> Array:
-        """J(q, p) [r, r], skew."""
+        """J(q, p) [..., r, r], skew."""
 
     @abstractmethod
-    def shaping_value(self, q: Array) -> float:
-        """V_s(q)."""
+    def shaping_value(self, q: Array) -> Array:
+        """V_s(q) [...]."""
 
     @abstractmethod
     def shaping_gradient(self, q: Array) -> Array:
-        """∂V_s/∂q [n]."""
+        """∂V_s/∂q [..., n]."""
 
     @abstractmethod
     def cooperative_variable(self, q: Array) -> tuple[Array, Array]:
-        """z(q) [ℓ] and Ψ(q) [n, ℓ]."""
+        """z(q) [..., ℓ] and Ψ(q) = (∂z/∂q)ᵀ [..., n, ℓ]."""
 
     @abstractmethod
     def annihilator(self, q: Array) -> Array:
-        """F^⊥(q) [n - m, n] with F^⊥ F = 0."""
+        """F^⊥(q) [..., n - m, n] of full row rank with F^⊥ F = 0."""
 
     @abstractmethod
     def sample(self, rng: np.random.Generator) -> Array:
-        """A configuration in the design's domain, for the matching checks."""
+        """A configuration [n] in the design's domain, for the matching checks."""
 
     def domain_problem(self, q: Array) -> str | None:
-        """Why ``q`` is outside the design's domain, or None."""
+        """Why ``q`` [n] is outside the design's domain, or None."""
         return None
 
     def attitude_error(self, q: Array) -> float | None:
-        """Error of the unactuated coordinates at the goal (None if not defined)."""
+        """Error of the unactuated coordinates at the goal for q [n] (None if not defined)."""
         return None
 
     def describe(self) -> str:
@@ -81,44 +90,77 @@ class UnderactuatedDesign(ABC):
 
 
 class _LastValue:
-    """One-entry cache of a function of q: the law asks for M_d and z several times per state."""
+    """Unused: kept only because simulation/underactuated_group.py imports it (delete with it).
+
+    It was a one-entry cache of the design's functions of q; the law now
+    evaluates each piece where it needs it, and a cache of bound methods can
+    neither be stacked (nhpbc.batching) nor shared by the members of a batch.
+    """
 
     def __init__(self, function):  # type: ignore[no-untyped-def]
         self.function = function
-        self.key: bytes | None = None
-        self.value = None
 
-    def __call__(self, q: Array):  # type: ignore[no-untyped-def]
-        key = q.tobytes()
-        if key != self.key:
-            self.value = self.function(q)
-            self.key = key
-        return self.value
+
+class _DesignInertia:
+    """The design's M_d(q) as the law's desired inertia.
+
+    An object holding the design rather than the bound method, so that the
+    law stacks with its design (:func:`nhpbc.batching.stack` stacks family
+    objects, not bound methods) and a method replaced on the design class is
+    the one called.
+    """
+
+    def __init__(self, design: UnderactuatedDesign) -> None:
+        self.design = design
+
+    def __call__(self, q: Array) -> tuple[Array, Array]:
+        """(M_d [..., r, r], ∂M_d/∂q [..., r, r, n])."""
+        return self.design.desired_inertia(q)
+
+
+class _DesignInterconnection:
+    """The design's J(q, p) as the law's interconnection (an object, as :class:`_DesignInertia`)."""
+
+    def __init__(self, design: UnderactuatedDesign) -> None:
+        self.design = design
+
+    def __call__(self, state: ReducedState) -> Array:
+        """J [..., r, r]."""
+        return self.design.interconnection(state)
 
 
 class _CooperativePotential(Potential):
-    """V_s(q) + ½ (z - z*)ᵀ K_z (z - z*)."""
+    """V_s(q) + ½ (z - z*)ᵀ K_z (z - z*), over the batch.
+
+    Attributes:
+        design: the design (V_s, z, Ψ).
+        target: z* [..., ℓ] (zeros without a goal).
+        weight: K_z [..., ℓ, ℓ] (zeros without a goal).
+    """
 
     def __init__(self, design: UnderactuatedDesign, target: Array, weight: Array) -> None:
         self.design = design
         self.target = target
         self.weight = weight
 
-    def compute_value(self, q: Array) -> float:
+    def compute_value(self, q: Array) -> Array:
+        """V_d [...]."""
         z, _ = self.design.cooperative_variable(q)
-        e = z - self.target
-        return self.design.shaping_value(q) + 0.5 * float(e @ self.weight @ e)
+        return self.design.shaping_value(q) + 0.5 * quadratic(self.weight, z - self.target)
 
     def compute_gradient(self, q: Array) -> Array:
+        """∂V_d/∂q = ∂V_s/∂q + Ψ K_z (z - z*) [..., n]."""
         z, Psi = self.design.cooperative_variable(q)
-        return self.design.shaping_gradient(q) + Psi @ (self.weight @ (z - self.target))
+        return self.design.shaping_gradient(q) + mv(Psi, mv(self.weight, z - self.target))
 
 
 class UnderactuatedController(IdaPbcController):
-    """IDA-PBC with a design's M_d(q), J(q, p), V_s, and a potential and damping on z."""
+    """IDA-PBC with a design's M_d(q), J(q, p), V_s, and a potential and damping on z.
 
-    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
-    batchable = False
+    Written once over leading batch axes like its base class: states [..., ·],
+    and the design, K_z, z*, K_d and K_v may carry the batch axis of a
+    stacked group (:mod:`nhpbc.batching`).
+    """
 
     def __init__(
         self,
@@ -147,9 +189,6 @@ class UnderactuatedController(IdaPbcController):
         if model.k != 0:
             raise ConfigurationError(field, "underactuated designs here are for holonomic agents")
         self.design = design
-        # Memoise the design's functions of q (pure functions: safe to cache).
-        design.desired_inertia = _LastValue(design.desired_inertia)  # type: ignore[method-assign]
-        design.cooperative_variable = _LastValue(design.cooperative_variable)  # type: ignore[method-assign]
         z0, _ = design.cooperative_variable(design.sample(np.random.default_rng(0)))
         dim = z0.size
         self.goal_z: Array | None = None
@@ -161,12 +200,14 @@ class UnderactuatedController(IdaPbcController):
         self.K_d = check_positive_definite(
             as_matrix(K_d, dim, f"{field}.K_d"), f"{field}.K_d", semidefinite=True
         )
+        inertia: DesiredInertiaFunction = _DesignInertia(design)
+        interconnection: InterconnectionFunction = _DesignInterconnection(design)
         super().__init__(
             model,
             _CooperativePotential(design, target, K_z_m),
-            desired_inertia=design.desired_inertia,
+            desired_inertia=inertia,
             damping=damping,
-            interconnection=design.interconnection,
+            interconnection=interconnection,
             damping_semidefinite=True,
         )
         assert self.K_v is not None
@@ -178,46 +219,62 @@ class UnderactuatedController(IdaPbcController):
         self.matching_residual = max(self.matching_residual, self._check_network(field))
 
     def _check_network(self, field: str, samples: int = 32, tol: float = 1e-9) -> float:
-        """F^⊥ M_d M⁻¹ Ψ = 0 at seeded random configurations."""
+        """F^⊥ M_d M⁻¹ Ψ = 0 at seeded random configurations (evaluated as one batch)."""
         rng = np.random.default_rng(1)
-        worst = 0.0
-        for _ in range(samples):
-            q = self.design.sample(rng)
-            M_d, _ = self.design.desired_inertia(q)
-            _, Psi = self.design.cooperative_variable(q)
-            shaped = M_d @ solve_columns(self.model.mass_matrix(q), Psi)
-            residual = float(np.max(np.abs(self.design.annihilator(q) @ shaped)))
-            worst = max(worst, residual)
-            if residual > tol:
-                raise MatchingConditionsFailed(field, "network", residual, q.tolist(), [])
-        return worst
+        q = np.stack([self.design.sample(rng) for _ in range(samples)])  # [samples, n]
+        M_d, _ = self.design.desired_inertia(q)
+        _, Psi = self.design.cooperative_variable(q)
+        shaped = M_d @ solve_columns(self.model.mass_matrix(q), Psi)
+        residual = np.max(np.abs(self.design.annihilator(q) @ shaped), axis=(-2, -1))
+        failing = np.flatnonzero(residual > tol)
+        if failing.size:
+            j = int(failing[0])
+            raise MatchingConditionsFailed(field, "network", float(residual[j]), q[j].tolist(), [])
+        return float(np.max(residual))
 
-    def _cooperative_damping(self, state: ReducedState) -> tuple[Array, Array]:
-        """(τ, force) of the damping on ż: force = -M_d M⁻¹ Ψ K_d ż."""
+    def _damping_gradient(self, state: ReducedState) -> Array:
+        """Ψ K_d ż [..., n] with ż = Ψᵀ q̇: the damping on ż, as a term of ∂V_d/∂q."""
         _, Psi = self.design.cooperative_variable(state.q)
-        M_d, _ = self.design.desired_inertia(state.q)
-        z_dot = Psi.T @ state.nu
-        force = -M_d @ solve(state.M_t, Psi @ (self.K_d @ z_dot))
-        F = state.F_t
-        return solve(F.T @ F, F.T @ force), force
+        return mv(Psi, mv(self.K_d, mtv(Psi, state.qdot)))
 
     def compute_input(self, state: ReducedState, mode: object = None) -> Array:
-        """Energy-shaping law plus the damping on ż."""
-        return super().compute_input(state, mode) + self._cooperative_damping(state)[0]
+        """τ [..., m]: the energy-shaping law with the damping on ż.
+
+        The damping enters the closed loop as -M_d M⁻¹ Ψ K_d ż, the way a
+        gradient Ψ K_d ż of V_d would, so it is handed to the one law
+        (:meth:`IdaPbcController.compute_input_from_gradient`) as part of
+        ∂V_d/∂q; the network condition F^⊥ M_d M⁻¹ Ψ = 0 keeps it matched.
+        """
+        gradient = self.desired_potential_gradient(state.q, mode) + self._damping_gradient(state)
+        return self.compute_input_from_gradient(state, gradient)
 
     def desired_dynamics(self, state: ReducedState, mode: object = None) -> tuple[Array, Array]:
         """Desired loop plus -M_d M⁻¹ Ψ K_d ż."""
         qdot, p_dot = super().desired_dynamics(state, mode)
-        return qdot, p_dot + self._cooperative_damping(state)[1]
+        M_d = self.desired_kinetic(state).M_d
+        damping = self._shaped(state, M_d, mtv(state.S, self._damping_gradient(state)))
+        return qdot, p_dot - damping
 
-    def compute_energy_rate(self, state: ReducedState, mode: object = None) -> float:
-        """-żᵀ K_d ż - wᵀ F K_v Fᵀ w."""
+    def compute_energy_rate(self, state: ReducedState, mode: object = None) -> Array:
+        """-żᵀ K_d ż - wᵀ F K_v Fᵀ w [...]."""
         _, Psi = self.design.cooperative_variable(state.q)
-        z_dot = Psi.T @ state.nu
-        return super().compute_energy_rate(state, mode) - float(z_dot @ self.K_d @ z_dot)
+        z_dot = mtv(Psi, state.qdot)
+        return super().compute_energy_rate(state, mode) - quadratic(self.K_d, z_dot)
+
+    def compute_annihilator(self, state: ReducedState) -> Array:
+        """The design's F^⊥ with orthonormal rows [..., n - m, n] (S = I: F̃ = F).
+
+        Orthonormal like the generic basis of ker F̃ᵀ, so the logged matching
+        residual is the same number whichever path computes it.
+        """
+        rows = self.design.annihilator(state.q)
+        if rows.shape[-2] == 1:
+            return rows / np.linalg.norm(rows, axis=-1, keepdims=True)  # type: ignore[no-any-return]
+        basis, _ = np.linalg.qr(transpose(rows))
+        return transpose(basis)
 
     def compute_goal_error(self, q: Array) -> GoalError | None:
-        """Distance of z from z*, and the design's attitude error (None without a goal)."""
+        """Distance of z from z* and the design's attitude error, one agent (None: no goal)."""
         if self.goal_z is None:
             return None
         z, _ = self.design.cooperative_variable(q)

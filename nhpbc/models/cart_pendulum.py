@@ -34,7 +34,12 @@ class CartPendulumParameters:
 
 
 class CartPendulumModel(ConstrainedModel):
-    """The normalised cart–pendulum (see module docstring)."""
+    """The normalised cart–pendulum (see module docstring).
+
+    Every method takes q [..., 2] with any leading batch axes; after
+    :func:`nhpbc.batching.stack` the parameters (and a, b) may be arrays [N]
+    that broadcast against them.
+    """
 
     n, k, m = 2, 0, 1
     coordinate_names = ("phi", "x")
@@ -46,41 +51,48 @@ class CartPendulumModel(ConstrainedModel):
         self.a = self.parameters.gravity / self.parameters.length
         self.b = 1.0 / self.parameters.length
         self._identity = np.eye(2)
+        self._zeros = np.zeros((2, 2, 2))
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """M = I₂."""
+        """M = I₂ [2, 2] (constant: it broadcasts over the batch)."""
         return self._identity
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
-        """Constant inertia."""
-        return np.zeros((2, 2, 2))
+        """Constant inertia: zeros [2, 2, 2] (broadcast over the batch)."""
+        return self._zeros
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
-        return np.zeros(2)
+        return np.zeros(qdot.shape)
 
-    def potential(self, q: Array) -> float:
-        """V = a cos φ."""
-        return float(self.a * np.cos(q[0]))
+    def potential(self, q: Array) -> Array:
+        """V = a cos φ [...]."""
+        return self.a * np.cos(q[..., 0])  # type: ignore[no-any-return]
 
     def potential_gradient(self, q: Array) -> Array:
-        """∂V/∂q = (-a sin φ, 0)."""
-        return np.array([-self.a * np.sin(q[0]), 0.0])
+        """∂V/∂q = (-a sin φ, 0) [..., 2]."""
+        gradient = np.zeros(q.shape, dtype=np.result_type(q, float))
+        gradient[..., 0] = -self.a * np.sin(q[..., 0])
+        return gradient
 
     def input_matrix(self, q: Array) -> Array:
-        """F = (-b cos φ, 1)ᵀ."""
-        return np.array([[-self.b * np.cos(q[0])], [1.0]])
+        """F = (-b cos φ, 1)ᵀ [..., 2, 1]."""
+        phi = q[..., 0]
+        F = np.empty(phi.shape + (2, 1), dtype=np.result_type(q, float))
+        F[..., 0, 0] = -self.b * np.cos(phi)
+        F[..., 1, 0] = 1.0
+        return F
 
     def constraint_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """No constraints."""
-        return np.zeros((2, 0))
+        """No constraints: [..., 2, 0]."""
+        return np.zeros(q.shape + (0,))
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
-        """S = I."""
+        """S = I [2, 2] (broadcast over the batch)."""
         return self._identity
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
-        """∂S/∂q = 0."""
-        return np.zeros((2, 2, 2))
+        """∂S/∂q = 0 [2, 2, 2] (broadcast over the batch)."""
+        return self._zeros
 
     def describe(self) -> str:
         """Short description."""

@@ -36,7 +36,12 @@ class PvtolParameters:
 
 
 class PvtolModel(ConstrainedModel):
-    """Normalised PVTOL aircraft (see module docstring)."""
+    """Normalised PVTOL aircraft (see module docstring).
+
+    Every method takes q [..., 3] with any leading batch axes; after
+    :func:`nhpbc.batching.stack` the parameters g and ε may be arrays [N]
+    that broadcast against them.
+    """
 
     n, k, m = 3, 0, 2
     # θ is the roll angle; named so that plots do not take it for a heading.
@@ -47,44 +52,52 @@ class PvtolModel(ConstrainedModel):
         """Build the model (default g = 9.81, ε = 0.1)."""
         self.parameters = parameters or PvtolParameters()
         self._identity = np.eye(3)
+        self._zeros = np.zeros((3, 3, 3))
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """M = I₃."""
+        """M = I₃ [3, 3] (constant: it broadcasts over the batch)."""
         return self._identity
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
-        """Constant inertia."""
-        return np.zeros((3, 3, 3))
+        """Constant inertia: zeros [3, 3, 3] (broadcast over the batch)."""
+        return self._zeros
 
     def _velocity_quadratic(self, q: Array, qdot: Array) -> Array:
-        return np.zeros(3)
+        return np.zeros(qdot.shape)
 
-    def potential(self, q: Array) -> float:
-        """V = (g/ε) cos θ."""
+    def potential(self, q: Array) -> Array:
+        """V = (g/ε) cos θ [...]."""
         par = self.parameters
-        return float(par.gravity / par.epsilon * np.cos(q[2]))
+        return par.gravity / par.epsilon * np.cos(q[..., 2])  # type: ignore[no-any-return]
 
     def potential_gradient(self, q: Array) -> Array:
-        """∂V/∂q = (0, 0, -(g/ε) sin θ)."""
+        """∂V/∂q = (0, 0, -(g/ε) sin θ) [..., 3]."""
         par = self.parameters
-        return np.array([0.0, 0.0, -par.gravity / par.epsilon * np.sin(q[2])])
+        gradient = np.zeros(q.shape, dtype=np.result_type(q, float))
+        gradient[..., 2] = -par.gravity / par.epsilon * np.sin(q[..., 2])
+        return gradient
 
     def input_matrix(self, q: Array) -> Array:
-        """F(θ) of the module docstring."""
+        """F(θ) of the module docstring [..., 3, 2]."""
         eps = self.parameters.epsilon
-        return np.array([[1.0, 0.0], [0.0, 1.0], [np.cos(q[2]) / eps, np.sin(q[2]) / eps]])
+        theta = q[..., 2]
+        F = np.zeros(theta.shape + (3, 2), dtype=np.result_type(q, float))
+        F[..., 0, 0] = F[..., 1, 1] = 1.0
+        F[..., 2, 0] = np.cos(theta) / eps
+        F[..., 2, 1] = np.sin(theta) / eps
+        return F
 
     def constraint_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """No constraints."""
-        return np.zeros((3, 0))
+        """No constraints: [..., 3, 0]."""
+        return np.zeros(q.shape + (0,))
 
     def velocity_basis(self, q: npt.NDArray) -> npt.NDArray:
-        """S = I."""
+        """S = I [3, 3] (broadcast over the batch)."""
         return self._identity
 
     def velocity_basis_jacobian(self, q: Array) -> Array:
-        """∂S/∂q = 0."""
-        return np.zeros((3, 3, 3))
+        """∂S/∂q = 0 [3, 3, 3] (broadcast over the batch)."""
+        return self._zeros
 
     def describe(self) -> str:
         """Short description."""

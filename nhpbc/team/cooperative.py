@@ -48,20 +48,25 @@ class CooperativeVariable(ABC):
 
     @abstractmethod
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """(z [ℓ], Ψ [n, ℓ])."""
+        """(z [..., ℓ], Ψ [..., n, ℓ]) for q [..., n] (Ψ without batch axes when constant)."""
 
 
 class DesignVariable(CooperativeVariable):
-    """The z of an underactuated design (PVTOL, cart-pendulum), which keeps it matched."""
+    """The z of an underactuated design (PVTOL, cart-pendulum), which keeps it matched.
+
+    It delegates to the design, which is written over leading batch axes: the
+    variable stacks with the law that holds the same design
+    (:func:`nhpbc.batching.stack` keeps the shared reference shared).
+    """
 
     def __init__(self, design: Any) -> None:
         """Args: design: an :class:`UnderactuatedDesign`."""
         self.design = design
         z, _ = design.cooperative_variable(design.sample(np.random.default_rng(0)))
-        self.dim = z.size
+        self.dim = z.shape[-1]
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """The design's z and Ψ."""
+        """The design's z [..., ℓ] and Ψ [..., n, ℓ] for q [..., n]."""
         z, Psi = self.design.cooperative_variable(q)
         return z, Psi
 
