@@ -289,3 +289,37 @@ def test_differential_drive_closed_form_reduce_matches_the_generic_construction(
             np.testing.assert_allclose(
                 getattr(fast, name), getattr(generic, name), rtol=1e-12, atol=1e-12, err_msg=name
             )
+
+
+@pytest.mark.parametrize("kind", ["pvtol", "cart_pendulum"])
+def test_unit_inertia_closed_form_reduce_matches_the_generic_construction(kind):
+    """PVTOL and cart–pendulum (M = S = I): one agent, and a stack with its own parameters."""
+    from nhpbc.batching import stack
+    from nhpbc.models.cart_pendulum import CartPendulumModel, CartPendulumParameters
+    from nhpbc.models.model import ConstrainedModel
+    from nhpbc.models.pvtol import PvtolModel, PvtolParameters
+
+    if kind == "pvtol":
+        models = [PvtolModel(PvtolParameters(9.0 + i, 0.05 + 0.03 * i)) for i in range(4)]
+    else:
+        models = [CartPendulumModel(CartPendulumParameters(0.5 + 0.5 * i)) for i in range(4)]
+    batch = stack(models)
+    n = batch.n
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = rng.uniform(-1.4, 1.4, (4, n))
+        p_t = rng.normal(0, 2, (4, n))
+        cases = [(batch, q, p_t)] + [(m, q[j], p_t[j]) for j, m in enumerate(models)]
+        for model, qq, pp in cases:
+            fast = model.reduce(qq, pp)
+            generic = ConstrainedModel.reduce(model, qq, pp)
+            for name in fast._fields:
+                expected = np.broadcast_to(getattr(generic, name), np.shape(getattr(fast, name)))
+                np.testing.assert_allclose(
+                    getattr(fast, name), expected, rtol=1e-15, atol=1e-15, err_msg=name
+                )
+        # The closed form is the batch's members, one by one.
+        fast = batch.reduce(q, p_t)
+        for j, model in enumerate(models):
+            np.testing.assert_array_equal(fast.F_t[j], model.reduce(q[j], p_t[j]).F_t)
+            np.testing.assert_array_equal(fast.dV_dq[j], model.reduce(q[j], p_t[j]).dV_dq)

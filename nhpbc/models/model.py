@@ -271,3 +271,36 @@ class ConstrainedModel(ABC):
     def describe(self) -> str:
         """One-line description used in summaries."""
         return type(self).__name__
+
+
+def reduce_unit_inertia(model: ConstrainedModel, q: Array, p_t: Array) -> ReducedState:
+    """:meth:`ConstrainedModel.reduce` in closed form for a holonomic model with M = S = I.
+
+    For the normalised models (PVTOL, cart–pendulum: k = 0, M = I, S = I)
+    the reduced model is the model itself: M̃ = I, p̃ = p = q̇ = ν, Y = 0 (S
+    is constant) and ∂H̃/∂q = ∂V/∂q (M is constant), F̃ = F. The generic
+    construction gives the same numbers (tested) at several times the cost.
+
+    Args:
+        model: a model with ``k = 0`` whose ``mass_matrix`` and
+            ``velocity_basis`` are the identity.
+        q: configuration [..., n].
+        p_t: momenta [..., n].
+    """
+    identity = model.mass_matrix(q)
+    p_t = np.asarray(p_t, dtype=float)
+    dV_dq = model.potential_gradient(q)
+    return ReducedState(
+        q=q,
+        p_t=p_t,
+        S=model.velocity_basis(q),
+        M=identity,
+        M_t=identity,
+        F_t=model.input_matrix(q),
+        nu=p_t.copy(),
+        qdot=p_t.copy(),
+        p=p_t.copy(),
+        Y=np.zeros(p_t.shape + (p_t.shape[-1],)),
+        dH_dq=dV_dq,
+        dV_dq=dV_dq.copy(),
+    )

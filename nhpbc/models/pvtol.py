@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..checks import check_positive
-from .model import Array, ConstrainedModel
+from .model import Array, ConstrainedModel, ReducedState, reduce_unit_inertia
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,10 @@ class PvtolModel(ConstrainedModel):
     def velocity_basis_jacobian(self, q: Array) -> Array:
         """∂S/∂q = 0 [3, 3, 3] (broadcast over the batch)."""
         return self._zeros
+
+    def reduce(self, q: Array, p_t: Array) -> ReducedState:
+        """The reduced model in closed form (M = S = I: p̃ = p = q̇, Y = 0)."""
+        return reduce_unit_inertia(self, q, p_t)
 
     def describe(self) -> str:
         """Short description."""
