@@ -463,9 +463,9 @@ def test_underactuated_agents_are_batched_in_sampled_runs():
         s = load_scenario(ROOT / "scenarios" / "valk2018_pendulums.yaml")
         options = SimulationOptions(2.0, control_rate=200.0, substeps=2, batch=batch)
         team = _Team(s.agents, options, s.avoidance, s.graph)
-        kinds = {type(g).__name__ for g in team.build_groups(batch)}
-        if batch == "always":
-            assert "UnderactuatedGroup" in kinds
+        groups = {tuple(g.names): type(g).__name__ for g in team.build_groups(batch)}
+        if batch == "always":  # the two cart–pendulums, stacked in one FamilyGroup
+            assert groups[("D", "E")] == "FamilyGroup"
         runs[batch] = simulate(s.agents, options, graph=s.graph, avoidance=s.avoidance)
     a, b = runs["never"], runs["always"]
     assert a.failure is None and b.failure is None
