@@ -172,7 +172,7 @@ def _stack_members(values: list[Any], memo: dict[tuple[int, ...], Any]) -> Any:
     if all(value is first for value in values):
         return first
     if isinstance(first, _STRUCTURE):
-        if any(value != first for value in values[1:]):
+        if any(type(value) is not type(first) or value != first for value in values[1:]):
             raise Unstackable(f"structure differs: {first!r} and others")
         return first
     if isinstance(first, np.ndarray) and first.dtype.kind in "biu":

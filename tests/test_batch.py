@@ -496,7 +496,9 @@ def test_goal_group_run_with_avoidance_and_re_aiming_equals_the_per_agent_run():
             )
 
 
-@pytest.mark.parametrize("name", ["paper_single_robot", "knife_edge", "full_state"])
+@pytest.mark.parametrize(
+    "name", ["paper_single_robot", "knife_edge", "pvtol_hover", "cart_pendulum_upright"]
+)
 def test_continuous_logs_evaluated_at_once_equal_the_per_sample_logs(name, monkeypatch):
     """A continuous run's logs of a batchable agent, all rows at once, against row by row."""
     import nhpbc.simulation.logs as logs

@@ -89,18 +89,6 @@ class UnderactuatedDesign(ABC):
         return type(self).__name__
 
 
-class _LastValue:
-    """Unused: kept only because simulation/underactuated_group.py imports it (delete with it).
-
-    It was a one-entry cache of the design's functions of q; the law now
-    evaluates each piece where it needs it, and a cache of bound methods can
-    neither be stacked (nhpbc.batching) nor shared by the members of a batch.
-    """
-
-    def __init__(self, function):  # type: ignore[no-untyped-def]
-        self.function = function
-
-
 class _DesignInertia:
     """The design's M_d(q) as the law's desired inertia.
 

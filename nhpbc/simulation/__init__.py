@@ -4,7 +4,6 @@ from .arm_group import ArmGroup
 from .groups import AgentGroup, FamilyGroup, NetworkArrays, PerAgentGroup
 from .result import AgentLog, SimulationResult, SwitchEvent
 from .simulator import Agent, SimulationOptions, simulate
-from .underactuated_group import UnderactuatedGroup
 
 __all__ = [
     "Agent",
@@ -17,6 +16,5 @@ __all__ = [
     "SimulationOptions",
     "SimulationResult",
     "SwitchEvent",
-    "UnderactuatedGroup",
     "simulate",
 ]

@@ -84,13 +84,11 @@ class Team:
 
         Agents whose model and law are written over a batch axis
         (:mod:`nhpbc.batching`) are grouped by (model class, law class,
-        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; arms and
-        underactuated agents that do not react to avoidance go to their own
-        groups. Groups are ordered by their first member; every agent is in
-        exactly one.
+        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; arms
+        that do not react to avoidance go to their own group. Groups are
+        ordered by their first member; every agent is in exactly one.
         """
         from .arm_group import ArmGroup
-        from .underactuated_group import UnderactuatedGroup
 
         offsets = [sq.start for sq, _ in self.slices]
         kinds: dict[tuple[Any, ...], list[int]] = {}
@@ -101,8 +99,6 @@ class Team:
                     pass
                 elif ArmGroup.accepts(agent) and not self._reacts(i):
                     key = (ArmGroup, agent.model.n)
-                elif UnderactuatedGroup.accepts(agent) and not self._reacts(i):
-                    key = (UnderactuatedGroup, (type(agent.model), agent.model.n))
                 else:
                     continue
                 kinds.setdefault(key, []).append(i)
