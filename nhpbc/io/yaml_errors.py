@@ -14,22 +14,33 @@ from pydantic import ValidationError
 
 from ..exceptions import ConfigurationError, NotFound
 
+def _discriminator_tags() -> tuple[str, ...]:
+    """The ``type`` tags of every discriminated union of the schema (read from the schema).
+
+    Pydantic inserts the tag of the union member it validated into an error
+    path (``agents.0.model.urdf_wheeled.mass``); the YAML path leaves it out.
+    """
+    from typing import Annotated, get_args, get_origin
+
+    from pydantic.fields import FieldInfo
+
+    from . import schema
+
+    tags: list[str] = []
+    for value in vars(schema).values():
+        args = get_args(value)
+        if get_origin(value) is not Annotated:
+            continue
+        fields = [a for a in args[1:] if isinstance(a, FieldInfo) and a.discriminator]
+        if not fields:
+            continue
+        for member in get_args(args[0]):
+            tags.extend(get_args(member.model_fields[str(fields[0].discriminator)].annotation))
+    return tuple(dict.fromkeys(tags))
+
+
 #: Discriminator tags pydantic inserts in error paths (model and controller types).
-DISCRIMINATOR_TAGS = (
-    "differential_drive",
-    "knife_edge",
-    "urdf",
-    "urdf_wheeled",
-    "pvtol",
-    "pvtol_ida_pbc",
-    "cart_pendulum",
-    "cart_pendulum_ida_pbc",
-    "point_mass",
-    "passive",
-    "pcd_ida_pbc",
-    "pbsc",
-    "ida_pbc",
-)
+DISCRIMINATOR_TAGS = _discriminator_tags()
 
 
 #: libyaml's parser when PyYAML was built with it (several times faster on
