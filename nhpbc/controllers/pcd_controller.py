@@ -137,6 +137,10 @@ def pcd_goal_error(model: PcdModel, goal_s: Array, goal_r: Array | None, q: Arra
     return GoalError(position, float(np.max(np.abs(wrapped))), None)
 
 
+#: (model class, model signature, damping) combinations that passed check_block_damping.
+_BLOCK_DAMPING_CHECKED: set[tuple[object, ...]] = set()
+
+
 def check_block_damping(controller: IdaPbcController, field: str, samples: int = 8) -> None:
     """Raise unless F̃ K_v F̃^T is block diagonal in (ν_s, ṙ) (docs/theory.md §3).
 
@@ -145,6 +149,13 @@ def check_block_damping(controller: IdaPbcController, field: str, samples: int =
     damping).
     """
     model = controller.model
+    signature = getattr(model, "pcd_signature", lambda: None)()
+    key = None
+    if signature is not None:
+        gains = [g.tobytes() for g in (controller.K_v, controller.B) if g is not None]
+        key = (type(model), signature, controller.K_v is None, *gains)
+        if key in _BLOCK_DAMPING_CHECKED:
+            return  # a team of copies of one robot and one damping is checked once
     n_r = int(model.n_r)  # type: ignore[attr-defined]
     n_free = model.n - model.k - n_r
     rng = np.random.default_rng(1)
@@ -159,6 +170,8 @@ def check_block_damping(controller: IdaPbcController, field: str, samples: int =
                 f"damping couples the s and r subsystems (|off-diagonal block| {coupling:.3g})",
                 "PCD needs F̃ K_v F̃^T block diagonal: use equal wheel damping or reduced_damping",
             )
+    if key is not None:
+        _BLOCK_DAMPING_CHECKED.add(key)
 
 
 class GyroscopicInterconnection:

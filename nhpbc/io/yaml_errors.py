@@ -14,6 +14,7 @@ from pydantic import ValidationError
 
 from ..exceptions import ConfigurationError, NotFound
 
+
 def _discriminator_tags() -> tuple[str, ...]:
     """The ``type`` tags of every discriminated union of the schema (read from the schema).
 

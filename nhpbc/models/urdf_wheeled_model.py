@@ -78,6 +78,10 @@ class WheeledBodyInertia:
         )
 
 
+#: Bodies already computed: (resolved path, modification time, size, wheels) -> body.
+_BODIES: dict[tuple[object, ...], WheeledBodyInertia] = {}
+
+
 def wheeled_body_inertia(
     urdf: str,
     wheels: Sequence[str] = ("left_wheel_joint", "right_wheel_joint"),
@@ -85,11 +89,32 @@ def wheeled_body_inertia(
 ) -> WheeledBodyInertia:
     """Mass, centre of mass, yaw inertia and wheel geometry from a URDF.
 
+    A file already read (same path, modification time and size, same wheels)
+    is not read again: a team of a thousand copies of one robot computes its
+    body once.
+
     Args:
         urdf: path of the robot (``base_link`` at the axle midpoint).
         wheels: the two driven wheel joints (left, right).
         field: YAML field for error messages.
     """
+    import os
+
+    key: tuple[object, ...] | None = None
+    try:
+        status = os.stat(urdf)
+        key = (os.path.realpath(urdf), status.st_mtime_ns, status.st_size, tuple(wheels))
+    except OSError:
+        pass  # load_robot names the problem
+    if key is not None and key in _BODIES:
+        return _BODIES[key]
+    body = _wheeled_body_inertia(urdf, wheels, field)
+    if key is not None:
+        _BODIES[key] = body
+    return body
+
+
+def _wheeled_body_inertia(urdf: str, wheels: Sequence[str], field: str) -> WheeledBodyInertia:
     robot = load_robot(urdf, field=f"{field}.urdf")
     names = robot.joint_names
     for wheel in wheels:
