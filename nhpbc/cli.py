@@ -1,8 +1,14 @@
 """Command line: ``nhpbc run``, ``nhpbc view``, ``nhpbc validate``, ``nhpbc plot``.
 
 Exit codes: 0 every agent with a goal converged; 1 the run finished but an
-agent stalled, did not finish or diverged; 2 bad input (one message naming
-the field, no traceback); 130 interrupted.
+agent stalled, did not finish or diverged, or it reached its wall-clock
+limit, or it could not be saved (read-only, disk full: the message names the
+path); 2 bad input (one message naming the field, no traceback), including
+an output folder that holds files nhpbc did not write; 130 interrupted
+(Ctrl-C or SIGTERM; the staging folder is removed and an earlier run kept).
+
+The output folder contract (:mod:`nhpbc.io.output_dir`): nhpbc replaces only
+a folder that it wrote itself, checked before simulating.
 
 ``run`` also writes scene.html (a meshcat recording, :mod:`nhpbc.viz.scene`)
 unless ``--no-scene``. The scene is an extra: if it cannot be built (a mesh
@@ -16,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -67,6 +74,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="frame rate of scene.html (default 30, lower for teams above 10 agents)",
     )
+    run.add_argument(
+        "--wall-clock-limit",
+        type=float,
+        metavar="SECONDS",
+        help="stop the run after SECONDS of wall-clock time (overrides "
+        "integrator.wall_clock_limit)",
+    )
 
     view = commands.add_parser(
         "view",
@@ -88,6 +102,12 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         metavar="SECONDS",
         help="stop the server after SECONDS (default: at Ctrl-C)",
+    )
+    view.add_argument(
+        "--wall-clock-limit",
+        type=float,
+        metavar="SECONDS",
+        help="stop the run after SECONDS of wall-clock time",
     )
     view.set_defaults(json=False, no_figures=False, format="png", no_scene=False)
 
@@ -120,9 +140,24 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every clean-up path runs."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``nhpbc`` console script."""
+    from .io.output_dir import SaveError
+    from .io.run_guard import WallClockExceeded
+
     args = _parser().parse_args(argv)
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (an embedding program): leave it be
+        previous = None
     try:
         if args.command == "run":
             return _run(args)
@@ -133,11 +168,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "view":
             return _view(args)
         return _plot(args)
+    except (SaveError, WallClockExceeded) as error:
+        # The run was simulated (or started) but has no saved result: a failed run.
+        print(f"nhpbc: error: {error}", file=sys.stderr)
+        return EXIT_FAILED
     except NhpbcError as error:
         print(f"nhpbc: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("nhpbc: interrupted; nothing was written", file=sys.stderr)
+    except KeyboardInterrupt as interrupt:
+        what = "terminated (SIGTERM)" if isinstance(interrupt, Terminated) else "interrupted"
+        print(f"nhpbc: {what}; nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader went away (e.g. `nhpbc validate ... | head`): stop quietly.
@@ -145,6 +185,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -178,31 +221,53 @@ def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, 
 
 def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     """Simulate, summarise and write a run; ``scene_sink`` receives the scene recording."""
+    from .io.limits import start_state_problem
+    from .io.output_dir import check_output
     from .io.results import trajectory_arrays, write_run
+    from .io.run_guard import RunGuard
     from .io.scenario import load_scenario
+    from .io.start_result import is_empty, start_only_result
     from .simulation import simulate
     from .simulation.analysis import Tolerances, summarize
     from .viz.figures import draw_figures
 
     scenario = load_scenario(args.scenario)
     output = args.output or Path("out") / scenario.name
-    if output.exists() and not output.is_dir():
+    check_output(output)  # before simulating: never a run that cannot be saved there
+    limit = getattr(args, "wall_clock_limit", None)
+    if limit is not None and not 0 < limit <= 1e7:
         from .exceptions import ConfigurationError
 
-        raise ConfigurationError(
-            "--output", f"'{output}' exists and is not a folder", "give a folder path"
-        )
-    progress, close = _progress(scenario.options.duration, quiet=args.quiet)
-    try:
-        result = simulate(
-            scenario.agents,
-            scenario.options,
-            progress=progress,
-            graph=scenario.graph,
-            avoidance=scenario.avoidance,
-        )
-    finally:
-        close()
+        raise ConfigurationError("--wall-clock-limit", f"must be in (0, 1e7] s, got {limit:g}")
+    if limit is None:
+        limit = scenario.spec.integrator.wall_clock_limit
+    mode = "continuous" if scenario.options.control_rate is None else "sampled"
+    beyond = start_state_problem(scenario.agents, scenario.options)
+    if beyond is not None:
+        # Already beyond max_position / max_velocity: diverged at t = 0, nothing to integrate.
+        result = start_only_result(scenario.agents, beyond, mode)
+    else:
+        progress, close = _progress(scenario.options.duration, quiet=args.quiet)
+        guard = RunGuard(scenario.options.duration, limit, progress)
+        try:
+            result = simulate(
+                scenario.agents,
+                scenario.options,
+                progress=guard,
+                graph=scenario.graph,
+                avoidance=scenario.avoidance,
+            )
+        finally:
+            close()
+        if is_empty(result):
+            # Failed before the first logged sample: a run diverged at t = 0.
+            result = start_only_result(
+                scenario.agents,
+                result.failure or "no sample could be logged",
+                result.mode,
+                result.wall_time,
+                result.rhs_evaluations,
+            )
     tol = scenario.tolerances
     summary = summarize(
         scenario.agents,
@@ -346,6 +411,8 @@ def _view(args: argparse.Namespace) -> int:
         from .exceptions import ConfigurationError
 
         raise ConfigurationError("--port", f"must be in 1..65535, got {args.port}")
+    if args.port is not None:
+        _check_port(args.port)  # before the run, not after its results are written
     recordings: list[Any] = []
     code = _run(args, scene_sink=recordings.append)
     if not recordings:
@@ -359,11 +426,28 @@ def _view(args: argparse.Namespace) -> int:
         while deadline is None or time.monotonic() < deadline:
             time.sleep(0.1)
     except KeyboardInterrupt:
+        # The run is over and saved: stopping the viewer keeps its exit code.
         print("nhpbc: viewer stopped", file=sys.stderr)
-        return EXIT_INTERRUPTED
     finally:
         viewer.close()
     return code
+
+
+def _check_port(port: int) -> None:
+    """Refuse a port of 127.0.0.1 that is taken (checked before the run)."""
+    import socket
+
+    from .exceptions import ConfigurationError
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as error:
+            raise ConfigurationError(
+                "--port",
+                f"port {port} on 127.0.0.1 cannot be used: {error.strerror or error}",
+                "choose another port, or leave --port out to take the first free one",
+            ) from None
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -413,20 +497,10 @@ def _robots(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from .exceptions import NotFound
-    from .viz.figures import draw_figures
+    from .io.saved_run import read_saved_run, write_figures
 
-    summary_path = args.outdir / "summary.json"
-    trajectory_path = args.outdir / "trajectory.npz"
-    for path in (summary_path, trajectory_path):
-        if not path.is_file():
-            raise NotFound("outdir", "file", str(path))
-    summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    with np.load(trajectory_path) as data:
-        arrays = {key: data[key] for key in data.files}
-    folder = args.outdir / "figures"
-    folder.mkdir(exist_ok=True)
-    written = draw_figures(arrays, summary.get("figure_meta", {}), folder, fmt=args.format)
+    summary, arrays = read_saved_run(args.outdir)
+    folder, written = write_figures(args.outdir, arrays, summary, args.format)
     print(f"wrote {len(written)} figures to {folder}/")
     return EXIT_OK
 

@@ -66,15 +66,33 @@ def test_json_output(tmp_path, capsys):
 
 
 def test_rerun_replaces_previous_results(tmp_path):
+    """A second run replaces what the first one wrote (its figures too), nothing else."""
+    out = tmp_path / "k"
+    scenario = str(SCENARIOS / "knife_edge.yaml")
+    assert main(["run", scenario, "-o", str(out), "--quiet", "--no-scene"]) == 0
+    assert (out / "figures").is_dir() and (out / ".nhpbc-run.json").is_file()
+    assert main(["run", scenario, "-o", str(out), "--quiet", "--no-figures"]) == 0
+    assert not (out / "figures").exists() and (out / "summary.json").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".k.")]  # no staging left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
+def test_rerun_never_deletes_a_file_it_did_not_write(tmp_path, capsys):
+    """The data loss of issue 17: a folder of the user's, or a user file in a run, is kept."""
     out = tmp_path / "k"
     out.mkdir()
     (out / "stale.txt").write_text("old")
-    assert (
-        main(["run", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--quiet", "--no-figures"])
-        == 0
-    )
-    assert not (out / "stale.txt").exists() and (out / "summary.json").exists()
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".k.")]  # no staging left
+    scenario = str(SCENARIOS / "knife_edge.yaml")
+    assert main(["run", scenario, "-o", str(out), "--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "not a folder written by nhpbc" in err and "stale.txt" in err
+    assert (out / "stale.txt").read_text() == "old" and not (out / "summary.json").exists()
+    (out / "stale.txt").unlink()
+    assert main(["run", scenario, "-o", str(out), "--quiet", "--no-figures"]) == 0  # empty: ok
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", scenario, "-o", str(out), "--quiet", "--no-figures"]) == 2
+    assert "notes.txt" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine" and (out / "summary.json").is_file()
 
 
 def test_stalled_run_exits_one(tmp_path, capsys):

@@ -3,23 +3,21 @@
 Everything is written into a temporary folder beside the destination and
 moved into place at the end, so an error or Ctrl-C never leaves a
 half-written result that looks complete, and an older result in the same
-place survives a failed run.
+place survives a failed run. Only a folder nhpbc wrote itself is replaced
+(:mod:`nhpbc.io.output_dir`).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..simulation.result import SimulationResult
+from .output_dir import staged_output
 
 
 def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
@@ -51,35 +49,15 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
     return arrays
 
 
-@contextmanager
-def staged_directory(destination: Path) -> Iterator[Path]:
+def staged_directory(destination: Path) -> Any:
     """Yield a temporary folder that replaces ``destination`` on success.
 
-    On any exception (KeyboardInterrupt included) the temporary folder is
-    removed and ``destination`` is left as it was.
+    The output folder contract of :func:`nhpbc.io.output_dir.staged_output`:
+    on any exception (KeyboardInterrupt included) the temporary folder is
+    removed and ``destination`` is left as it was; only an earlier run of
+    nhpbc is ever replaced.
     """
-    destination = Path(destination)
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{destination.name}.tmp-", dir=destination.parent))
-    try:
-        yield staging
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    old: Path | None = None
-    if destination.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{destination.name}.old-", dir=destination.parent))
-        os.rmdir(old)
-        os.replace(destination, old)
-    try:
-        os.replace(staging, destination)
-    except BaseException:
-        if old is not None:
-            os.replace(old, destination)
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    return staged_output(destination)
 
 
 def json_safe(value: Any) -> Any:
@@ -110,7 +88,7 @@ def write_run(
     """
     if arrays is None:
         arrays = trajectory_arrays(result)
-    with staged_directory(destination) as staging:
+    with staged_output(destination) as staging:
         with open(staging / "summary.json", "w", encoding="utf-8") as stream:
             json.dump(json_safe(summary), stream, indent=2, allow_nan=False)
             stream.write("\n")

@@ -59,6 +59,7 @@ from ..team import (
     topology_edges,
 )
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
+from . import limits
 from .avoidance_builder import build_avoidance
 from .schema import (
     AgentSpec,
@@ -80,7 +81,7 @@ from .schema import (
     UrdfModelSpec,
     UrdfWheeledSpec,
 )
-from .yaml_errors import UniqueKeyLoader, prefixed, renamed, translate
+from .yaml_errors import prefixed, read_yaml, renamed, translate
 
 
 @dataclass
@@ -113,7 +114,15 @@ def load_scenario(path: str | Path) -> Scenario:
         error = NotFound("scenario", "file", str(path))
         raise renamed(error, fix="check the path; a relative path starts at the current folder")
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as stream:
+            raw = stream.read(limits.MAX_FILE_BYTES + 1)
+        if len(raw) > limits.MAX_FILE_BYTES:
+            raise ConfigurationError(
+                str(path),
+                f"the file is larger than {limits.human_bytes(limits.MAX_FILE_BYTES)}",
+                "a scenario is a few kilobytes; split it or use YAML aliases",
+            )
+        text = raw.decode("utf-8")
     except (OSError, UnicodeDecodeError) as error:
         raise ConfigurationError(str(path), f"cannot read the file: {error}") from error
     scenario = scenario_from_text(text, source=str(path), base_dir=path.parent)
@@ -130,7 +139,7 @@ def scenario_from_text(
     the current folder.
     """
     try:
-        data = yaml.load(text, Loader=UniqueKeyLoader)  # a SafeLoader
+        data = read_yaml(text, source)  # a SafeLoader with bounded aliases
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -147,6 +156,7 @@ def scenario_from_text(
 
 def scenario_from_dict(data: dict[str, Any], base_dir: str | Path | None = None) -> Scenario:
     """Validate and build a scenario from a mapping (parsed YAML)."""
+    limits.check_numbers(data)
     try:
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as error:
@@ -208,6 +218,7 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
                 error.field
             ),
         ) from None
+    limits.check_budget(spec, agents, options, spec.avoidance)
     if spec.control_rate is not None:
         steps = spec.duration * spec.control_rate
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
@@ -441,10 +452,69 @@ def _build_urdf_wheeled(spec: UrdfWheeledSpec, field: str, base_dir: Path) -> Ur
         raise prefixed(error, field) from None
 
 
+def _check_constraint_formulas(spec: UrdfWheeledSpec, field: str, q0: Any) -> None:
+    """Each declared A_s(r) entry must be finite at the start r and over a turn.
+
+    The model builder evaluates A_s where it needs to; a formula that is not
+    finite there would be reported against the whole model.
+    """
+    if isinstance(spec.constraints, str):
+        return
+    from ..expressions import parse_matrix
+
+    r_name = spec.constraints.split.r[0]
+    where = f"{field}.constraints.A_s"
+    matrix = parse_matrix(spec.constraints.A_s, [r_name], where)
+    start = [float(q0[-1])] if q0 is not None and len(q0) == 3 else []
+    for r in [*start, *np.linspace(-np.pi, np.pi, 9)]:
+        with np.errstate(all="ignore"):
+            for i, row in enumerate(matrix.entries):
+                for j, entry in enumerate(row):
+                    try:
+                        value = complex(entry.evaluate({r_name: np.float64(r)}))
+                    except (ArithmeticError, ValueError) as error:
+                        value = complex(np.nan)
+                        reason = f"{type(error).__name__}"
+                    else:
+                        reason = f"{value.real:g}"
+                    if not np.isfinite(value):
+                        raise ConfigurationError(
+                            f"{where}[{i}][{j}]",
+                            f"'{entry}' is not finite at {r_name} = {r:.4g} (value {reason})",
+                            "give a formula that is finite for every angle",
+                        )
+
+
+def _check_mass_matrix(model: PinocchioModel, q0: Any, field: str) -> None:
+    """M(q0) must be positive definite: every joint moves some mass or armature."""
+    M = np.asarray(model.mass_matrix(np.asarray(q0, dtype=float)), dtype=float)
+    if M.size == 0:
+        return
+    if not np.all(np.isfinite(M)):
+        raise ConfigurationError(field, "the mass matrix at the initial q is not finite")
+    eigenvalues = np.linalg.eigvalsh(0.5 * (M + M.T))
+    scale = max(float(np.max(np.abs(np.diag(M)))), 1e-300)
+    if eigenvalues[0] > 1e-12 * scale:
+        return
+    diagonal = np.diag(M)
+    joint = int(np.argmin(diagonal))
+    names = list(getattr(model, "coordinate_names", [])) or [f"q[{joint}]"]
+    name = names[joint] if joint < len(names) else f"q[{joint}]"
+    raise ConfigurationError(
+        field,
+        f"the mass matrix at the initial q is singular (smallest eigenvalue "
+        f"{eigenvalues[0]:.3g}): joint '{name}' moves no mass",
+        "give the links it moves a mass and an inertia, or set armature",
+    )
+
+
 def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
+    if isinstance(spec.model, UrdfWheeledSpec):
+        _check_constraint_formulas(spec.model, f"{field}.model", spec.initial.q)
     model = build_model(spec.model, f"{field}.model", base_dir)
     if isinstance(model, PinocchioModel):
         model.check_configuration(spec.initial.q, f"{field}.initial.q")
+        _check_mass_matrix(model, spec.initial.q, f"{field}.model")
     if isinstance(spec.controller, PcdControllerSpec) and (
         spec.controller.goal is None or spec.controller.goal.s is None
     ):

@@ -3,6 +3,10 @@
 Unknown keys are errors everywhere. Shapes, definiteness and the PCD class
 are checked when the scenario is built (:mod:`nhpbc.io.scenario`), where the
 model sizes are known; every error names its YAML field.
+
+Types are strict: a number is an integer or a float, never ``true`` or a
+string, and an integer field refuses ``2.0``. The ranges that keep a run
+finite (:mod:`nhpbc.io.limits`) are the fields' bounds here.
 """
 
 from __future__ import annotations
@@ -10,6 +14,8 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
+
+from . import limits
 
 Number = float
 
@@ -31,7 +37,8 @@ Gain = Annotated[_GainValue, AfterValidator(_rectangular)]
 
 class _Strict(BaseModel):
     # NaN and infinities are rejected everywhere: no field has a use for them.
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # Strict: YAML's true is not 1.0, "2" is not 2, 2.0 is not an integer.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 # -- models ------------------------------------------------------------------
@@ -133,7 +140,7 @@ class PointMassSpec(_Strict):
 
     type: Literal["point_mass"]
     mass: float = Field(1.0, gt=0, description="mass [kg]")
-    dim: int = Field(1, ge=1, description="number of axes")
+    dim: int = Field(1, ge=1, le=limits.MAX_DIM, description="number of axes")
 
 
 class UrdfWheeledSpec(_Strict):
@@ -376,20 +383,25 @@ class AgentSpec(_Strict):
     @field_validator("name")
     @classmethod
     def _name_is_a_key(cls, value: str) -> str:
-        if "/" in value or value.strip() != value:
-            raise ValueError(
-                "must not contain '/' or surrounding spaces (it is a key in the outputs)"
-            )
-        return value
+        return limits.check_name(value)
 
 
 class IntegratorSpec(_Strict):
     """Continuous-mode integrator (scipy solve_ivp)."""
 
     method: Literal["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"] = "DOP853"
-    rtol: float = Field(1e-9, gt=0)
-    atol: float = Field(1e-11, gt=0)
-    substeps: int = Field(1, ge=1, description="RK4 steps per sample period in sampled mode")
+    rtol: float = Field(1e-9, ge=limits.MIN_RTOL, le=1.0, description="relative tolerance")
+    atol: float = Field(1e-11, ge=limits.MIN_ATOL, le=1.0, description="absolute tolerance")
+    substeps: int = Field(
+        1, ge=1, le=limits.MAX_SUBSTEPS, description="RK4 steps per sample period in sampled mode"
+    )
+    wall_clock_limit: float | None = Field(
+        None,
+        gt=0,
+        le=limits.MAX_WALL_CLOCK,
+        description="stop the run after this much wall-clock time [s]: it ends unfinished, "
+        "with the reason (null: no limit)",
+    )
     batch: Literal["auto", "always", "never"] = Field(
         "auto",
         description="sampled mode: step agents of one batchable model and law as one group "
@@ -542,13 +554,17 @@ class ScenarioSpec(_Strict):
 
     name: str = Field(min_length=1)
     description: str = ""
-    duration: float = Field(gt=0, description="simulated time [s]")
+    duration: float = Field(gt=0, le=limits.MAX_DURATION, description="simulated time [s]")
     control_rate: float | None = Field(
-        None, gt=0, description="sample rate of the ZOH controller [Hz]; null = continuous"
+        None,
+        gt=0,
+        le=limits.MAX_RATE,
+        description="sample rate of the ZOH controller [Hz]; null = continuous",
     )
     log_rate: float | None = Field(
         None,
         gt=0,
+        le=limits.MAX_RATE,
         description="rate of logged samples [Hz] (default: the control rate, 100 Hz in "
         "continuous mode; 30 Hz for teams of more than 100 agents)",
     )
@@ -563,6 +579,4 @@ class ScenarioSpec(_Strict):
     @field_validator("name")
     @classmethod
     def _safe_name(cls, value: str) -> str:
-        if "/" in value or value in (".", ".."):
-            raise ValueError("must be usable as a folder name (no '/')")
-        return value
+        return limits.check_name(value)

@@ -62,6 +62,30 @@ class UniqueKeyLoader(_SafeLoader):  # type: ignore[misc, valid-type]
         return super().construct_mapping(node, deep=deep)
 
 
+def read_yaml(text: str, source: str = "<string>") -> Any:
+    """Parse one YAML document safely: no tags beyond plain data, no duplicate keys.
+
+    The document is composed first and its aliases bounded
+    (:func:`nhpbc.io.limits.check_yaml_tree`) before anything is built, so an
+    alias bomb is refused in milliseconds.
+
+    Raises:
+        yaml.YAMLError: the text is not valid YAML.
+        ConfigurationError: the aliases expand beyond the limits.
+    """
+    from .limits import check_yaml_tree
+
+    loader = UniqueKeyLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        check_yaml_tree(node, source)
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
 #: Labels pydantic puts in an error path for the members of a plain union.
 _UNION_MEMBERS = {
     "float": "a number",
@@ -94,6 +118,8 @@ def _yaml_path(loc: tuple[int | str, ...], root: bool = False) -> tuple[str, str
 
 
 def _shown(value: Any) -> str:
+    if isinstance(value, bool) or value is None:  # as the YAML file spells them
+        return {True: "true", False: "false", None: "null"}[value]
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
 
@@ -109,11 +135,20 @@ def _problem(first: dict[str, Any]) -> tuple[str, str]:
         positive = kind == "greater_than" and bound == "0"
         fix = "give a positive number" if positive else f"give a number {sign} {bound}"
         return f"must be {sign} {bound}, got {_shown(got)}", fix
+    if kind in ("less_than", "less_than_equal"):
+        bound = f"{ctx.get('lt', ctx.get('le')):g}"
+        sign = "<" if kind == "less_than" else "≤"
+        return f"must be {sign} {bound}, got {_shown(got)}", f"give a number {sign} {bound}"
+    if kind == "bool_type":
+        return f"must be true or false, got {_shown(got)}", ""
     if kind == "finite_number":
         return f"must be a finite number, got {_shown(got)}", "use finite numbers"
     if kind in ("float_type", "float_parsing", "int_type", "int_parsing", "int_from_float"):
         wanted = "an integer" if kind.startswith("int") else "a number"
-        return f"must be {wanted}, got {_shown(got)}", ""
+        fix = "write the number without quotes" if isinstance(got, str) else ""
+        if isinstance(got, bool):
+            fix = "true and false are not numbers"
+        return f"must be {wanted}, got {_shown(got)}", fix
     if kind in ("list_type", "too_short"):
         if kind == "list_type":
             return f"must be a list, got {_shown(got)}", ""

@@ -5,11 +5,24 @@ error; Pinocchio then builds the kinematic model and the collision and visual
 geometry. example-robot-data 6 ships no Python module: its files are found
 through the package metadata, and its ``share`` folder is passed to Pinocchio
 as the package directory so that ``package://`` mesh paths resolve.
+
+Before Pinocchio reads anything, the URDF's physics is checked link by link
+(:func:`inertial_problem`: masses ≥ 0, a massless link without inertia,
+principal moments ≥ 0 that satisfy the triangle inequality) and every mesh
+it names must lie inside an allowed folder (:func:`mesh_problem`): the
+URDF's own folder tree, a ``package://`` folder nhpbc knows
+(example-robot-data, the ``package_dirs`` given by the caller), or a folder
+listed in the environment variable :data:`MESH_PATH_VARIABLE`. A mesh
+anywhere else (``../secret/x.stl``, ``/home/me/notes.obj``, a link out of the
+tree) is refused with its path, so that no private file is read into a
+robot or a scene.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import math
+import os
 import tempfile
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -33,6 +46,10 @@ EXAMPLE_ROBOTS: Mapping[str, str] = {
     "kinova": "kinova_description/robots/kinova.urdf",
     "double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
 }
+
+
+#: Environment variable: more folders meshes may come from (os.pathsep-separated).
+MESH_PATH_VARIABLE = "NHPBC_MESH_PATH"
 
 
 @dataclass
@@ -113,7 +130,7 @@ def available_example_robots() -> dict[str, Path]:
     return found
 
 
-def _validate_urdf(path: Path, field: str) -> None:
+def _validate_urdf(path: Path, field: str, mesh_roots: Sequence[str] = ()) -> None:
     """Check the XML strictly, then the URDF structure with yourdfpy.
 
     yourdfpy alone recovers from broken XML and only logs, so the XML is
@@ -134,9 +151,17 @@ def _validate_urdf(path: Path, field: str) -> None:
         raise ConfigurationError(
             field, f"malformed URDF {path}, line {line}, column {column}: {error.msg}", fix
         ) from error
-    problem = _structure_problem(tree.getroot())
+    problem = _structure_problem(tree.getroot()) or inertial_problem(tree.getroot())
     if problem is not None:
         raise ConfigurationError(field, f"invalid URDF {path}: {problem}", fix)
+    problem = mesh_problem(tree.getroot(), path, mesh_roots)
+    if problem is not None:
+        raise ConfigurationError(
+            field,
+            f"URDF {path}: {problem}",
+            "keep meshes inside the URDF's folder or a package folder, or allow their folder "
+            f"in {MESH_PATH_VARIABLE}",
+        )
     messages: list[str] = []
 
     class _Collect(logging.Handler):
@@ -192,6 +217,129 @@ def _structure_problem(root: Any) -> str | None:
     return None
 
 
+def _number(element: Any, attribute: str) -> float:
+    text = element.get(attribute, "0")
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{attribute}={text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{attribute}={text!r} is not finite")
+    return value
+
+
+def inertial_problem(root: Any) -> str | None:
+    """First physically impossible ``<inertial>`` of a URDF tree, or None.
+
+    A link's mass must be ≥ 0; a link of mass 0 is a massless frame and must
+    have no inertia. The inertia matrix, symmetric by construction, must
+    have principal moments ≥ 0 that satisfy the triangle inequality
+    (each at most the sum of the other two), as every rigid body's do; a thin
+    rod (one moment 0, the others equal) and a point mass (all 0) are the
+    limits allowed. A tolerance of 0.1 % of the trace absorbs rounded numbers.
+    A robot whose links all have mass 0 is refused too.
+    """
+    total = 0.0
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name, line = link.get("name"), inertial.sourceline
+        where = f"line {line}: link '{name}'"
+        mass_element = inertial.find("mass")
+        inertia_element = inertial.find("inertia")
+        try:
+            mass = 0.0 if mass_element is None else _number(mass_element, "value")
+            keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+            values = (
+                dict.fromkeys(keys, 0.0)
+                if inertia_element is None
+                else {key: _number(inertia_element, key) for key in keys}
+            )
+        except ValueError as error:
+            return f"{where}: {error}"
+        inertia = np.array(
+            [
+                [values["ixx"], values["ixy"], values["ixz"]],
+                [values["ixy"], values["iyy"], values["iyz"]],
+                [values["ixz"], values["iyz"], values["izz"]],
+            ]
+        )
+        if mass < 0.0:
+            return f"{where} has mass {mass:g}; a mass must be ≥ 0 (0 for a massless frame)"
+        if mass == 0.0:
+            if np.any(inertia != 0.0):
+                return f"{where} has mass 0 but an inertia; a massless frame has neither"
+            continue
+        total += mass
+        moments = np.linalg.eigvalsh(inertia)
+        tolerance = 1e-3 * max(float(np.sum(np.abs(moments))), 1e-300)
+        if moments[0] < -tolerance:
+            shown = ", ".join(f"{m:.4g}" for m in moments)
+            return f"{where}: the inertia is not positive semidefinite (principal moments {shown})"
+        if moments[2] > moments[0] + moments[1] + tolerance:
+            shown = ", ".join(f"{m:.4g}" for m in moments)
+            return (
+                f"{where}: the principal moments ({shown}) violate the triangle inequality "
+                "(the largest must not exceed the sum of the other two)"
+            )
+    if root.findall("link") and total == 0.0 and root.findall("link/inertial"):
+        return "every link has mass 0: the robot has no mass to simulate"
+    return None
+
+
+def mesh_roots(path: Path | None, package_dirs: Sequence[str | Path]) -> list[Path]:
+    """Folders meshes may come from: the URDF's folder, package folders, the variable."""
+    roots = [Path(d) for d in package_dirs]
+    if path is not None:
+        roots.insert(0, Path(path).parent)
+    roots += [Path(d) for d in os.environ.get(MESH_PATH_VARIABLE, "").split(os.pathsep) if d]
+    return [Path(os.path.realpath(root)) for root in roots]
+
+
+def _inside(path: Path, roots: Sequence[Path]) -> bool:
+    real = Path(os.path.realpath(path))
+    return any(real == root or root in real.parents for root in roots)
+
+
+def resolve_mesh(filename: str, urdf_path: Path, package_dirs: Sequence[str | Path]) -> Path:
+    """Where Pinocchio would look for a mesh: ``package://``, ``file://``, absolute, relative."""
+    if filename.startswith("package://"):
+        rest = filename.removeprefix("package://")
+        for folder in package_dirs:
+            candidate = Path(folder) / rest
+            if candidate.exists():
+                return candidate
+        raise FileNotFoundError(f"not found in the package folders ({', '.join(package_dirs)})")
+    if filename.startswith("file://"):
+        filename = filename.removeprefix("file://")
+    path = Path(filename)
+    return path if path.is_absolute() else urdf_path.parent / path
+
+
+def mesh_problem(root: Any, path: Path, roots: Sequence[str | Path]) -> str | None:
+    """First mesh of a URDF tree outside the allowed folders ``roots``, or None.
+
+    ``roots`` are the package folders searched for ``package://`` paths and
+    the folders meshes may lie in (real paths are compared, so neither ``..``
+    nor a symbolic link leads out of them).
+    """
+    allowed = [Path(os.path.realpath(r)) for r in roots]
+    for mesh in root.iter("mesh"):
+        filename = str(mesh.get("filename", ""))
+        try:
+            target = resolve_mesh(filename, path, [str(r) for r in roots])
+        except FileNotFoundError as error:
+            return f"line {mesh.sourceline}: mesh '{filename}' {error}"
+        if not _inside(target, allowed):
+            shown = os.path.realpath(target)
+            return (
+                f"line {mesh.sourceline}: mesh '{filename}' is {shown}, outside the folders "
+                f"meshes may come from ({', '.join(map(str, allowed))})"
+            )
+    return None
+
+
 def load_robot(
     source: str | Path,
     locked_joints: Mapping[str, float] | Sequence[str] = (),
@@ -235,11 +383,14 @@ def load_robot(
         label = text
     if share is not None:
         dirs.append(str(share))
+    # Meshes may come from the URDF's folder (in dirs for a file), the package
+    # folders, and the folders the user lists in NHPBC_MESH_PATH.
+    allowed = [str(p) for p in mesh_roots(None, dirs)]
     # A team of many copies of one robot parses its URDF once: the loaded
     # models are cached by file (and its modification time and size), locked
     # joints and package folders, and every call gets its own copies.
     if label == "<string>":
-        key: tuple[Any, ...] = (text, repr(locked_joints), tuple(dirs))
+        key: tuple[Any, ...] = (text, repr(locked_joints), tuple(dirs), tuple(allowed))
     else:
         stat = path.stat()
         key = (
@@ -248,12 +399,13 @@ def load_robot(
             stat.st_size,
             repr(locked_joints),
             tuple(dirs),
+            tuple(allowed),
         )
     cached = _LOADED.get(key)
     if cached is not None:
         _LOADED.move_to_end(key)
         return _copy(cached, label, path)
-    _validate_urdf(path, field)
+    _validate_urdf(path, field, allowed)
     try:
         model = pin.buildModelFromUrdf(str(path))
         collision = pin.buildGeomFromUrdf(

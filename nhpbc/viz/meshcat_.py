@@ -9,6 +9,10 @@ rigid body (a wheeled base with its wheels at rest) costs one track.
 - Pinocchio robots (:class:`~nhpbc.models.PinocchioModel`): one node per
   visual geometry object, placed by ``pin.updateGeometryPlacements``, with
   the URDF's meshes (``meshPath``, ``meshScale``) or primitives and colours.
+  A mesh is parsed (trimesh) and sent as vertices, normals and triangles;
+  the file's own bytes never reach a scene (an ``.obj`` file's comments and
+  other non-geometry lines are dropped), and :func:`nhpbc.robots.load_robot`
+  has already refused meshes outside the robot's allowed folders.
 - Wheeled bases from URDF: the URDF's visual geometry, wheels at neutral, on
   one node at the planar pose (x, y, θ); base_link sits at axle height, one
   wheel radius above the floor.
@@ -168,19 +172,60 @@ def _cylinder(
 
 # -- geometry from Pinocchio -----------------------------------------------------
 
-_MESH_LOADERS = {
-    ".dae": g.DaeMeshGeometry,
-    ".stl": g.StlMeshGeometry,
-    ".obj": g.ObjMeshGeometry,
-}
+#: Mesh formats drawn (parsed by trimesh; .dae needs pycollada).
+MESH_SUFFIXES = (".dae", ".stl", ".obj")
+
+
+class ParsedMeshGeometry(g.TriangularMeshGeometry):
+    """A triangle mesh as arrays: vertices, vertex normals and faces.
+
+    meshcat's file geometries embed a mesh file as it is; this one carries
+    only the numbers a renderer needs, re-encoded from the parsed mesh.
+    """
+
+    def __init__(self, vertices: Array, faces: npt.ArrayLike, normals: Array) -> None:
+        super().__init__(vertices, faces)
+        self.normals = np.asarray(normals, dtype=np.float32)
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        """Lower to meshcat's BufferGeometry, with a normal attribute (smooth shading)."""
+        lowered = super().lower(object_data)
+        lowered["data"]["attributes"]["normal"] = g.pack_numpy_array(self.normals.T)
+        return lowered
+
+
+def parsed_mesh(path: Path) -> ParsedMeshGeometry:
+    """Read a mesh file into a :class:`ParsedMeshGeometry` (no file text is kept).
+
+    Raises:
+        ValueError: the file holds no triangles or cannot be parsed.
+        OSError: the file cannot be read.
+    """
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except (OSError, ImportError):
+        raise
+    except Exception as error:  # trimesh raises many kinds on a damaged file
+        raise ValueError(f"cannot parse mesh {path}: {error}") from error
+    vertices = np.asarray(getattr(mesh, "vertices", ()), dtype=float)
+    faces = np.asarray(getattr(mesh, "faces", ()), dtype=np.int64)
+    if vertices.ndim != 2 or faces.ndim != 2 or not len(faces) or not np.isfinite(vertices).all():
+        raise ValueError(f"mesh {path} holds no finite triangles")
+    if int(faces.max()) >= len(vertices) or int(faces.min()) < 0:
+        raise ValueError(f"mesh {path} has faces that name missing vertices")
+    normals = np.asarray(mesh.vertex_normals, dtype=float)
+    return ParsedMeshGeometry(vertices, faces, normals)
 
 
 def geometry_shape(obj: pin.GeometryObject, node: str, offset: Array | None = None) -> Shape | None:
     """The meshcat shape of a Pinocchio visual geometry object, or None.
 
     Primitives (box, sphere, cylinder, cone, capsule drawn as a cylinder)
-    take ``meshColor``; meshes are read from ``meshPath`` (.dae, .stl,
-    .obj) and scaled by ``meshScale``. What meshcat cannot draw is skipped
+    take ``meshColor``; meshes are parsed from ``meshPath`` (.dae, .stl,
+    .obj), re-encoded as arrays (:class:`ParsedMeshGeometry`) and scaled by
+    ``meshScale``. What meshcat cannot draw is skipped
     with a warning rather than failing the whole scene.
 
     Args:
@@ -211,8 +256,8 @@ def geometry_shape(obj: pin.GeometryObject, node: str, offset: Array | None = No
         )
         return Shape(node, name, g.Mesh(cone, material), base @ _Y_TO_Z)
     path = Path(str(obj.meshPath)) if obj.meshPath else None
-    if path is not None and path.suffix.lower() in _MESH_LOADERS:
-        geometry = _MESH_LOADERS[path.suffix.lower()].from_file(str(path))
+    if path is not None and path.suffix.lower() in MESH_SUFFIXES:
+        geometry = parsed_mesh(path)
         scale = np.diag([*np.asarray(obj.meshScale, dtype=float), 1.0])
         return Shape(node, name, g.Mesh(geometry, material), base @ scale)
     warnings.warn(
