@@ -197,6 +197,11 @@ def _yaml_value(value: object) -> str:
     return str(value)
 
 
+def _bound(value: object) -> str:
+    """A bound as a reader writes it: 0, 3.1416, 1e-13, 1e+06 (not 1000000.0)."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def format_constraints(field: FieldInfo) -> str:
     """Markdown for the bounds and lengths pydantic checks on a field."""
     if _strip_annotated(field.annotation) is str:
@@ -205,13 +210,13 @@ def format_constraints(field: FieldInfo) -> str:
     words = []
     for item in field.metadata:
         if isinstance(item, annotated_types.Gt):
-            words.append(f"> {item.gt}")
+            words.append(f"> {_bound(item.gt)}")
         elif isinstance(item, annotated_types.Ge):
-            words.append(f"≥ {item.ge}")
+            words.append(f"≥ {_bound(item.ge)}")
         elif isinstance(item, annotated_types.Lt):
-            words.append(f"< {item.lt}")
+            words.append(f"< {_bound(item.lt)}")
         elif isinstance(item, annotated_types.Le):
-            words.append(f"≤ {item.le}")
+            words.append(f"≤ {_bound(item.le)}")
         elif isinstance(item, annotated_types.MinLen) and item.min_length > 0:
             words.append(f"at least {item.min_length} items")
         elif isinstance(item, annotated_types.MaxLen):

@@ -288,6 +288,158 @@ CASES = [
         ["unknown value 'Euler'", "DOP853"],
         id="unknown-integrator",
     ),
+    # Issue 17: strict types (true is not 1.0, "0.5" is not 0.5, 2.0 is not an integer).
+    pytest.param(
+        _set(lambda d: d, duration=True),
+        "duration",
+        ["must be a number, got true", "not numbers"],
+        id="duration-true",
+    ),
+    pytest.param(
+        _set(lambda d: d, duration="0.5"),
+        "duration",
+        ["must be a number, got '0.5'", "without quotes"],
+        id="duration-string",
+    ),
+    pytest.param(
+        _set(_model, mass=False), "agents[0].model.mass", ["got false"], id="mass-false"
+    ),
+    pytest.param(
+        _set(lambda d: d["agents"][0]["initial"], q=[True, 1.0, 0.0]),
+        "agents[0].initial.q[0]",
+        ["must be a number, got true"],
+        id="initial-q-boolean",
+    ),
+    pytest.param(
+        _set(_controller, Q_s=True),
+        "agents[0].controller.Q_s",
+        ["got true"],
+        id="gain-true",
+    ),
+    pytest.param(
+        _set(lambda d: d, integrator={"substeps": 2.0}),
+        "integrator.substeps",
+        ["must be an integer, got 2.0"],
+        id="substeps-float",
+    ),
+    # Issue 17: every number within its documented range.
+    pytest.param(
+        _set(lambda d: d, duration=1.0e308),
+        "duration",
+        ["beyond ±1e+09", "physical size"],
+        id="duration-1e308",
+    ),
+    pytest.param(
+        _set(lambda d: d, duration=10**400),
+        "duration",
+        ["an integer of 401 digits"],
+        id="duration-huge-integer",
+    ),
+    pytest.param(
+        _set(lambda d: d, duration=2.0e6), "duration", ["must be ≤ 1e+06"], id="duration-2e6"
+    ),
+    pytest.param(
+        _set(lambda d: d, control_rate=1.0e308),
+        "control_rate",
+        ["beyond ±1e+09"],
+        id="control-rate-1e308",
+    ),
+    pytest.param(
+        _set(lambda d: d, log_rate=1.0e7), "log_rate", ["must be ≤ 1e+06"], id="log-rate-1e7"
+    ),
+    pytest.param(
+        _set(lambda d: _controller(d)["goal"], s=[1e300, 0.0]),
+        "agents[0].controller.goal.s[0]",
+        ["1e+300 is beyond"],
+        id="goal-1e300",
+    ),
+    pytest.param(
+        _set(lambda d: d, integrator={"rtol": 1e-15, "atol": 1e-300}),
+        "integrator.rtol",
+        ["must be ≥ 1e-13"],
+        id="rtol-1e-15",
+    ),
+    pytest.param(
+        _set(lambda d: d, integrator={"atol": 1e-300}),
+        "integrator.atol",
+        ["must be ≥ 1e-20"],
+        id="atol-1e-300",
+    ),
+    pytest.param(
+        _set(lambda d: d, integrator={"wall_clock_limit": -1.0}),
+        "integrator.wall_clock_limit",
+        ["must be > 0"],
+        id="wall-clock-limit-negative",
+    ),
+    # Issue 17: bounded work, estimated before simulating.
+    pytest.param(
+        _set(lambda d: d, duration=1.0e6),
+        "duration",
+        ["log samples", "GiB of memory", "limit of 4 GiB", "lower log_rate"],
+        id="logs-too-large-duration",
+    ),
+    pytest.param(
+        _set(lambda d: d, log_rate=1.0e6, duration=1000.0),
+        "log_rate",
+        ["log samples", "limit of 4 GiB"],
+        id="logs-too-large-log-rate",
+    ),
+    pytest.param(
+        _set(lambda d: d, control_rate=1.0e6, duration=1000.0, log_rate=1.0),
+        "control_rate",
+        ["1e+09 Runge–Kutta steps", "limit of 1e+08"],
+        id="too-many-steps",
+    ),
+    pytest.param(
+        _set(lambda d: d, control_rate=1.0e5, duration=2.0, log_rate=10.0,
+             integrator={"substeps": 1000}),
+        "integrator.substeps",
+        ["2e+08 Runge–Kutta steps"],
+        id="too-many-substeps",
+    ),
+    # Issue 17: names are safe folder names and keys, checked before simulating.
+    pytest.param(
+        _set(lambda d: d, name="run\x00x"), "name", ["characters a name may not use"],
+        id="name-nul-byte",
+    ),
+    pytest.param(
+        _set(lambda d: d, name="r" * 300), "name", ["300 characters long", "at most 64"],
+        id="name-300-characters",
+    ),
+    pytest.param(_set(lambda d: d, name=".."), "name", ["'.' at the start"], id="name-dotdot"),
+    pytest.param(
+        _set(lambda d: d["agents"][0], name=".."),
+        "agents[0].name",
+        ["may not use"],
+        id="agent-name-dotdot",
+    ),
+    pytest.param(
+        _set(lambda d: d["agents"][0], name="a/b"),
+        "agents[0].name",
+        ["'/'"],
+        id="agent-name-slash",
+    ),
+    pytest.param(
+        _set(lambda d: d["agents"][0], name="robot\u202e"),
+        "agents[0].name",
+        ["may not use"],
+        id="agent-name-unicode-control",
+    ),
+    pytest.param(
+        _set(lambda d: d["agents"][0], name=7),
+        "agents[0].name",
+        ["must be a string"],
+        id="agent-name-number",
+    ),
+    pytest.param(
+        _text("a: &a [x, x, x, x, x, x, x, x, x, x]\n"
+              + "".join(f"a{k}: &a{k} [{','.join([f'*a{k - 1}' if k > 1 else '*a'] * 10)}]\n"
+                        for k in range(1, 9))
+              + "name: bomb\nduration: 1\nagents: *a8\n"),
+        FILE + ":6:5",
+        ["YAML aliases expand to more than 1,000,000 nodes"],
+        id="yaml-billion-laughs",
+    ),
 ]
 
 

@@ -112,8 +112,8 @@ def test_generated_yaml_reference_has_every_model_once_with_its_defaults():
         model = section.model
         assert _table_keys(page, model.__name__) == list(model.model_fields), model.__name__
     # Spot checks against the schema: a required field, a default, a bound.
-    assert "| `duration` | float | required | > 0 | simulated time [s] |" in page
-    assert "| `rtol` | float | `1.0e-9` | > 0 |" in page
+    assert "| `duration` | float | required | > 0, ≤ 1e+06 | simulated time [s] |" in page
+    assert "| `rtol` | float | `1.0e-9` | ≥ 1e-13, ≤ 1 |" in page
     assert "`agents[i].controller (type: pcd_ida_pbc)`" in page
 
 

@@ -193,9 +193,10 @@ def check_numbers(data: Any, path: str = "") -> None:
                 continue
             if isinstance(value, float) and not math.isfinite(value):
                 continue  # the schema says "must be a finite number"
-            shown = f"{value:.3g}" if isinstance(value, float) else f"{float(value):.3g}"
-            if isinstance(value, int) and magnitude == math.inf:
+            if magnitude == math.inf:  # an integer beyond any float
                 shown = f"an integer of {len(str(abs(value)))} digits"
+            else:
+                shown = f"{float(value):.3g}"
             raise ConfigurationError(
                 where or "scenario",
                 f"{shown} is beyond ±{MAX_MAGNITUDE:g}, the range of every number in a scenario",
@@ -253,7 +254,10 @@ def check_budget(spec: Any, agents: Sequence[Any], options: Any, avoidance: Any 
     floats = _log_floats(agents) + pairs + edges + 4
     size = 8.0 * samples * floats
     if size > MAX_LOG_BYTES:
-        field = "log_rate" if spec.log_rate is not None else "duration"
+        # Name what is out of proportion: a log rate above the default, else the duration.
+        default = options.control_rate if options.control_rate is not None else 100.0
+        given = spec.log_rate is not None and spec.log_rate > default
+        field = "log_rate" if given else "duration"
         raise ConfigurationError(
             field,
             f"{samples:.3g} log samples of {count} agent(s) need about {human_bytes(size)} of "

@@ -308,7 +308,26 @@ def staged_output(destination: Path | str) -> Iterator[Path]:
 
 
 def _commit(staging: Path, destination: Path) -> None:
-    """Move ``staging`` to ``destination``, replacing an earlier run only."""
+    """Move ``staging`` to ``destination``, replacing an earlier run only.
+
+    Two runs that finish at the same instant may both find no destination
+    and race for the rename: the loser finds the winner's run and replaces it.
+    """
+    for _ in range(3):
+        try:
+            _commit_once(staging, destination)
+            return
+        except _Raced:
+            continue
+    shutil.rmtree(staging, ignore_errors=True)
+    raise SaveError(destination, "another process keeps replacing it")
+
+
+class _Raced(Exception):
+    """The destination appeared between the check and the rename."""
+
+
+def _commit_once(staging: Path, destination: Path) -> None:
     try:
         exists = destination.exists() or destination.is_symlink()
         foreign = foreign_entries(destination) if exists and destination.is_dir() else []
@@ -339,6 +358,8 @@ def _commit(staging: Path, destination: Path) -> None:
     except OSError as error:
         if old is not None and not destination.exists():
             os.replace(old, destination)
+        if error.errno in (errno.ENOTEMPTY, errno.EEXIST) and old is None:
+            raise _Raced() from error
         shutil.rmtree(staging, ignore_errors=True)
         raise SaveError(destination, os_reason(error)) from error
     except BaseException:
