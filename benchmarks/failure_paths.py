@@ -62,6 +62,7 @@ class Case:
     check: Callable[[Path, list[Outcome]], str | None] | None = None
     signal_after: float | None = None  # send SIGINT/SIGTERM this long after the last start
     signal_kind: int = signal.SIGTERM
+    signal_on_staging: bool = False  # count signal_after from when the staging folder appears
     needs_mount: bool = False
     env: dict[str, str] = field(default_factory=dict)
     umask: int | None = None
@@ -74,7 +75,7 @@ def run(
     signal_after: float | None = None,
     signal_kind: int = signal.SIGTERM,
     umask: int | None = None,
-    wait_for: str | None = None,
+    on_staging: bool = False,
 ) -> Outcome:
     """One nhpbc process, timed, its peak memory measured by wait4."""
     start = time.perf_counter()
@@ -88,6 +89,12 @@ def run(
         preexec_fn=(lambda: os.umask(umask)) if umask is not None else None,
     )
     if signal_after is not None:
+        if on_staging:
+            deadline = time.monotonic() + TIMEOUT
+            while time.monotonic() < deadline and process.poll() is None:
+                if any(p.name.startswith(".d.tmp-") for p in cwd.iterdir()):
+                    break
+                time.sleep(0.005)
         time.sleep(signal_after)
         process.send_signal(signal_kind)
     try:
@@ -334,7 +341,9 @@ def _all_masses_zero(text: str) -> str:
     import re
 
     text = re.sub(r'<mass value="[^"]*"', '<mass value="0"', text)
-    return re.sub(r"<inertia [^/]*/>", '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>', text)
+    return re.sub(
+        r"<inertia [^/]*/>", '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>', text
+    )
 
 
 def _with_mesh(filename: str) -> Callable[[str], str]:
@@ -342,11 +351,7 @@ def _with_mesh(filename: str) -> Callable[[str], str]:
         start = text.index("<visual>")
         geometry = text.index("<geometry>", start)
         end = text.index("</geometry>", geometry)
-        return (
-            text[: geometry + len("<geometry>")]
-            + f'<mesh filename="{filename}"/>'
-            + text[end:]
-        )
+        return text[: geometry + len("<geometry>")] + f'<mesh filename="{filename}"/>' + text[end:]
 
     return edit
 
@@ -438,168 +443,408 @@ def cases() -> list[Case]:
     out: list[Case] = []
     # 1. the output folder
     out += [
-        Case("output: user folder", lambda t: _user_folder(t, "d"), (2,), ("not a folder written",),
-             check=_kept("d/thesis.tex", "d/chapters/one.tex")),
-        Case("output: user folder as d/.", lambda t: _user_folder(t, "d/."), (2,), ("thesis.tex",),
-             check=_kept("d/thesis.tex", "d/chapters/one.tex")),
-        Case("output: user folder as d/chapters/..", lambda t: _user_folder(t, "d/chapters/.."),
-             (2,), ("thesis.tex",), check=_kept("d/thesis.tex")),
-        Case("output: user folder as d/", lambda t: _user_folder(t, "d/"), (2,), ("thesis.tex",),
-             check=_kept("d/thesis.tex")),
-        Case("output: the current folder", lambda t: [_run(scenario(t), ".")], (2,),
-             ("current folder",), check=_kept("s.yaml")),
-        Case("output: the parent folder", lambda t: [_run(scenario(t), "..")], (2,),
-             ("--output",), check=_kept("s.yaml")),
-        Case("output: user file inside an earlier run", _user_file_in_run, (2,), ("notes.txt",),
-             check=_kept("d/notes.txt", "d/summary.json")),
-        Case("output: bad input over an earlier run", _failed_over_old, (2,), ("mass",),
-             check=_both(_old_run_kept, _no_staging)),
-        Case("output: diverged run over an earlier run", _diverged_over_old, (1,), (),
-             check=_both(_old_run_kept, _no_staging)),
+        Case(
+            "output: user folder",
+            lambda t: _user_folder(t, "d"),
+            (2,),
+            ("not a folder written",),
+            check=_kept("d/thesis.tex", "d/chapters/one.tex"),
+        ),
+        Case(
+            "output: user folder as d/.",
+            lambda t: _user_folder(t, "d/."),
+            (2,),
+            ("thesis.tex",),
+            check=_kept("d/thesis.tex", "d/chapters/one.tex"),
+        ),
+        Case(
+            "output: user folder as d/chapters/..",
+            lambda t: _user_folder(t, "d/chapters/.."),
+            (2,),
+            ("thesis.tex",),
+            check=_kept("d/thesis.tex"),
+        ),
+        Case(
+            "output: user folder as d/",
+            lambda t: _user_folder(t, "d/"),
+            (2,),
+            ("thesis.tex",),
+            check=_kept("d/thesis.tex"),
+        ),
+        Case(
+            "output: the current folder",
+            lambda t: [_run(scenario(t), ".")],
+            (2,),
+            ("current folder",),
+            check=_kept("s.yaml"),
+        ),
+        Case(
+            "output: the parent folder",
+            lambda t: [_run(scenario(t), "..")],
+            (2,),
+            ("--output",),
+            check=_kept("s.yaml"),
+        ),
+        Case(
+            "output: user file inside an earlier run",
+            _user_file_in_run,
+            (2,),
+            ("notes.txt",),
+            check=_kept("d/notes.txt", "d/summary.json"),
+        ),
+        Case(
+            "output: bad input over an earlier run",
+            _failed_over_old,
+            (2,),
+            ("mass",),
+            check=_both(_old_run_kept, _no_staging),
+        ),
+        Case(
+            "output: diverged run over an earlier run",
+            _diverged_over_old,
+            (1,),
+            (),
+            check=_both(_old_run_kept, _no_staging),
+        ),
         Case("output: below a regular file", _below_file, (2,), ("is a file",), check=_kept("f")),
         Case("output: onto a regular file", _onto_file, (2,), ("not a folder",), check=_kept("f")),
-        Case("output: name of 300 characters", lambda t: [_run(scenario(t), "x" * 300)], (2,),
-             ("bytes",)),
-        Case("output: read-only file system", _read_only, (2,), ("not writable",),
-             needs_mount=True),
-        Case("output: full disk", _full_disk, (1,), ("No space left", "could not", "saved"),
-             needs_mount=True, check=_no_staging),
-        Case("output: full disk over an earlier run", _full_disk_over_old, (1,), ("No space",),
-             needs_mount=True, check=_both(_old_run_kept_mnt, _no_staging)),
-        Case("output: onto a mount point", _onto_mount_point, (2,), ("mount point",),
-             needs_mount=True),
-        Case("output: /dev/shm (a mount point)", lambda t: [_run(scenario(t), "/dev/shm")], (2,),
-             ("mount point",)),
-        Case("output: umask 022 gives 0755", lambda t: [_run(scenario(t), "d")], (0, 1), (),
-             umask=0o022, check=lambda t, o: None if (os.stat(t / "d").st_mode & 0o777) == 0o755
-             else f"mode {oct(os.stat(t / 'd').st_mode & 0o777)}"),
-        Case("output: umask 077 gives 0700", lambda t: [_run(scenario(t), "d")], (0, 1), (),
-             umask=0o077, check=lambda t, o: None if (os.stat(t / "d").st_mode & 0o777) == 0o700
-             else f"mode {oct(os.stat(t / 'd').st_mode & 0o777)}"),
-        Case("signal: SIGINT during a run", lambda t: [_run(scenario(
-            t, lambda d: d.update(duration=30.0)), "d")], (130,), ("interrupted",),
-            signal_after=4.0, signal_kind=signal.SIGINT, check=_no_staging),
-        Case("signal: SIGTERM during a run", lambda t: [_run(scenario(
-            t, lambda d: d.update(duration=30.0)), "d")], (130,), ("terminated",),
-            signal_after=4.0, check=_no_staging),
+        Case(
+            "output: name of 300 characters",
+            lambda t: [_run(scenario(t), "x" * 300)],
+            (2,),
+            ("bytes",),
+        ),
+        Case(
+            "output: read-only file system", _read_only, (2,), ("not writable",), needs_mount=True
+        ),
+        Case(
+            "output: full disk",
+            _full_disk,
+            (1,),
+            ("No space left", "could not", "saved"),
+            needs_mount=True,
+            check=_no_staging,
+        ),
+        Case(
+            "output: full disk over an earlier run",
+            _full_disk_over_old,
+            (1,),
+            ("No space",),
+            needs_mount=True,
+            check=_both(_old_run_kept_mnt, _no_staging),
+        ),
+        Case(
+            "output: onto a mount point",
+            _onto_mount_point,
+            (2,),
+            ("mount point",),
+            needs_mount=True,
+        ),
+        Case(
+            "output: /dev/shm (a mount point)",
+            lambda t: [_run(scenario(t), "/dev/shm")],
+            (2,),
+            ("mount point",),
+        ),
+        Case(
+            "output: umask 022 gives 0755",
+            lambda t: [_run(scenario(t), "d")],
+            (0, 1),
+            (),
+            umask=0o022,
+            check=lambda t, o: (
+                None
+                if (os.stat(t / "d").st_mode & 0o777) == 0o755
+                else f"mode {oct(os.stat(t / 'd').st_mode & 0o777)}"
+            ),
+        ),
+        Case(
+            "output: umask 077 gives 0700",
+            lambda t: [_run(scenario(t), "d")],
+            (0, 1),
+            (),
+            umask=0o077,
+            check=lambda t, o: (
+                None
+                if (os.stat(t / "d").st_mode & 0o777) == 0o700
+                else f"mode {oct(os.stat(t / 'd').st_mode & 0o777)}"
+            ),
+        ),
+        Case(
+            "signal: SIGINT during a run",
+            lambda t: [_run(scenario(t, lambda d: d.update(duration=30.0)), "d")],
+            (130,),
+            ("interrupted",),
+            signal_after=4.0,
+            signal_kind=signal.SIGINT,
+            check=_no_staging,
+        ),
+        Case(
+            "signal: SIGTERM during a run",
+            lambda t: [_run(scenario(t, lambda d: d.update(duration=30.0)), "d")],
+            (130,),
+            ("terminated",),
+            signal_after=4.0,
+            check=_no_staging,
+        ),
     ]
-    for delay in (2.6, 2.9, 3.2):
-        out.append(Case(
-            f"signal: SIGTERM at {delay} s (write phase of a run with figures)",
-            lambda t: [["run", str(scenario(t, lambda d: d.update(log_rate=2000))), "-o", "d",
-                        "--quiet"]],
-            (0, 1, 130), (), signal_after=delay, check=_no_staging))
-    out.append(Case("concurrent: two runs to one folder", lambda t: [
-        ["__parallel__", *_run(scenario(t), "d")]], (0, 1), (), check=_both(
-            _no_staging, lambda t, o: None if (t / "d" / "summary.json").is_file() else "no run")))
+    for delay in (0.0, 0.1, 0.4):
+        out.append(
+            Case(
+                f"signal: SIGTERM {delay} s into the write phase (figures)",
+                lambda t: [
+                    _run(scenario(t), "d"),
+                    ["run", str(scenario(t, lambda d: d.update(log_rate=2000))), "-o", "d"],
+                ],
+                (130,),
+                (),
+                signal_after=delay,
+                signal_on_staging=True,
+                check=_both(_no_staging, _old_run_kept),
+            )
+        )
+    out.append(
+        Case(
+            "concurrent: two runs to one folder",
+            lambda t: [["__parallel__", *_run(scenario(t), "d")]],
+            (0, 1),
+            (),
+            check=_both(
+                _no_staging, lambda t, o: None if (t / "d" / "summary.json").is_file() else "no run"
+            ),
+        )
+    )
     # 2. bounded work
     out += [
-        bad_value("work: control_rate 1e308", lambda d: d.update(control_rate=1.0e308),
-                  "control_rate"),
-        bad_value("work: control_rate 1e6 for 1e3 s (1e9 steps)", lambda d: d.update(
-            control_rate=1.0e6, duration=1000.0), "control_rate"),
-        bad_value("work: substeps 1000 at 1e5 Hz", lambda d: d.update(
-            control_rate=1.0e5, duration=2.0, integrator={"substeps": 1000}),
-            "integrator.substeps"),
+        bad_value(
+            "work: control_rate 1e308", lambda d: d.update(control_rate=1.0e308), "control_rate"
+        ),
+        bad_value(
+            "work: control_rate 1e6 for 1e3 s (1e9 steps)",
+            lambda d: d.update(control_rate=1.0e6, duration=1000.0),
+            "control_rate",
+        ),
+        bad_value(
+            "work: substeps 1000 at 1e5 Hz",
+            lambda d: d.update(control_rate=1.0e5, duration=2.0, integrator={"substeps": 1000}),
+            "integrator.substeps",
+        ),
         bad_value("work: duration 1e9", lambda d: d.update(duration=1.0e9), "duration"),
-        bad_value("work: duration 1e6 (logs 2 agents)", lambda d: d.update(duration=1.0e6),
-                  "duration"),
+        bad_value(
+            "work: duration 1e6 (logs 2 agents)", lambda d: d.update(duration=1.0e6), "duration"
+        ),
         bad_value("work: log_rate 1e9", lambda d: d.update(log_rate=1.0e9), "log_rate"),
-        bad_value("work: log_rate 1e6 for 500 s", lambda d: d.update(
-            log_rate=1.0e6, duration=500.0), "log_rate"),
+        bad_value(
+            "work: log_rate 1e6 for 500 s",
+            lambda d: d.update(log_rate=1.0e6, duration=500.0),
+            "log_rate",
+        ),
         bad_value("work: duration 1e308", lambda d: d.update(duration=1.0e308), "duration"),
-        bad_value("work: goal at 1e300", lambda d: _c(d)["goal"].update(s=[1e300, 0.0]),
-                  "agents[0].controller.goal.s[0]"),
-        bad_value("work: rtol 1e-15", lambda d: d.update(integrator={"rtol": 1e-15}),
-                  "integrator.rtol"),
-        bad_value("work: atol 1e-300", lambda d: d.update(integrator={"atol": 1e-300}),
-                  "integrator.atol"),
-        bad_value("work: wall_clock_limit 0", lambda d: d.update(integrator={
-            "wall_clock_limit": 0}), "integrator.wall_clock_limit"),
-        bad_value("work: point mass dim 1e8", lambda d: d["agents"].append({
-            "name": "pm", "model": {"type": "point_mass", "dim": 100000000},
-            "initial": {"q": [0.0]}, "controller": {"type": "passive", "K_v": 1.0}}),
-            "agents[2].model.dim"),
-        Case("work: start velocity beyond max_velocity", lambda t: [_run(scenario(
-            t, lambda d: _i(d).update(nu=[2000.0, 0.0])))], (1,), (),
-            check=lambda t, o: _status(t / "out", "diverged", "max_velocity")),
-        Case("work: start position beyond max_position", lambda t: [_run(scenario(
-            t, lambda d: _i(d).update(q=[2.0e6, 0.0, 0.0])))], (1,), (),
-            check=lambda t, o: _status(t / "out", "diverged", "max_position")),
-        Case("work: start velocity beyond max_velocity, sampled", lambda t: [_run(scenario(
-            t, lambda d: (_i(d).update(nu=[2000.0, 0.0]), d.update(control_rate=100))))], (1,),
-            (), check=lambda t, o: _status(t / "out", "diverged", "max_velocity")),
-        Case("work: goal at 1e8 (sampled, blows up at once)", lambda t: [_run(scenario(
-            t, lambda d: (_c(d)["goal"].update(s=[1e8, 0.0]), d.update(control_rate=100))))],
-            (1,), (), check=lambda t, o: _status(t / "out", "diverged", "")),
-        Case("work: tightest tolerances rtol 1e-13 atol 1e-20", lambda t: [_run(scenario(
-            t, lambda d: d.update(integrator={"rtol": 1e-13, "atol": 1e-20})), "out",
-            "--wall-clock-limit", "60")], (0, 1), ()),
-        Case("work: stiff mass 1e-9 on DOP853, wall-clock limit 8 s", lambda t: [_run(scenario(
-            t, _stiff), "out", "--wall-clock-limit", "8")], (1,), ("wall_clock_limit",),
-            check=_nothing_written),
-        Case("work: stiff mass 1e-9, limit in the YAML", lambda t: [_run(scenario(
-            t, lambda d: (_stiff(d), d.update(integrator={"wall_clock_limit": 5.0}))))], (1,),
-            ("unfinished",)),
-        Case("work: stiff mass 1e-9, no limit: warned after 10 s, SIGINT at 24 s", lambda t: [
-            _run(scenario(t, _stiff))], (130,), ("slow run",), signal_after=24.0,
-            signal_kind=signal.SIGINT),
+        bad_value(
+            "work: goal at 1e300",
+            lambda d: _c(d)["goal"].update(s=[1e300, 0.0]),
+            "agents[0].controller.goal.s[0]",
+        ),
+        bad_value(
+            "work: rtol 1e-15", lambda d: d.update(integrator={"rtol": 1e-15}), "integrator.rtol"
+        ),
+        bad_value(
+            "work: atol 1e-300", lambda d: d.update(integrator={"atol": 1e-300}), "integrator.atol"
+        ),
+        bad_value(
+            "work: wall_clock_limit 0",
+            lambda d: d.update(integrator={"wall_clock_limit": 0}),
+            "integrator.wall_clock_limit",
+        ),
+        bad_value(
+            "work: point mass dim 1e8",
+            lambda d: d["agents"].append(
+                {
+                    "name": "pm",
+                    "model": {"type": "point_mass", "dim": 100000000},
+                    "initial": {"q": [0.0]},
+                    "controller": {"type": "passive", "K_v": 1.0},
+                }
+            ),
+            "agents[2].model.dim",
+        ),
+        Case(
+            "work: start velocity beyond max_velocity",
+            lambda t: [_run(scenario(t, lambda d: _i(d).update(nu=[2000.0, 0.0])))],
+            (1,),
+            (),
+            check=lambda t, o: _status(t / "out", "diverged", "max_velocity"),
+        ),
+        Case(
+            "work: start position beyond max_position",
+            lambda t: [_run(scenario(t, lambda d: _i(d).update(q=[2.0e6, 0.0, 0.0])))],
+            (1,),
+            (),
+            check=lambda t, o: _status(t / "out", "diverged", "max_position"),
+        ),
+        Case(
+            "work: start velocity beyond max_velocity, sampled",
+            lambda t: [
+                _run(
+                    scenario(
+                        t, lambda d: (_i(d).update(nu=[2000.0, 0.0]), d.update(control_rate=100))
+                    )
+                )
+            ],
+            (1,),
+            (),
+            check=lambda t, o: _status(t / "out", "diverged", "max_velocity"),
+        ),
+        Case(
+            "work: goal at 1e8 (sampled, blows up at once)",
+            lambda t: [
+                _run(
+                    scenario(
+                        t,
+                        lambda d: (_c(d)["goal"].update(s=[1e8, 0.0]), d.update(control_rate=100)),
+                    )
+                )
+            ],
+            (1,),
+            (),
+            check=lambda t, o: _status(t / "out", "diverged", ""),
+        ),
+        Case(
+            "work: tightest tolerances rtol 1e-13 atol 1e-20",
+            lambda t: [
+                _run(
+                    scenario(t, lambda d: d.update(integrator={"rtol": 1e-13, "atol": 1e-20})),
+                    "out",
+                    "--wall-clock-limit",
+                    "60",
+                )
+            ],
+            (0, 1),
+            (),
+        ),
+        Case(
+            "work: stiff mass 1e-9 on DOP853, wall-clock limit 8 s",
+            lambda t: [_run(scenario(t, _stiff), "out", "--wall-clock-limit", "8")],
+            (1,),
+            ("wall_clock_limit",),
+            check=_nothing_written,
+        ),
+        Case(
+            "work: stiff mass 1e-9, limit in the YAML",
+            lambda t: [
+                _run(
+                    scenario(
+                        t, lambda d: (_stiff(d), d.update(integrator={"wall_clock_limit": 5.0}))
+                    )
+                )
+            ],
+            (1,),
+            ("unfinished",),
+        ),
+        Case(
+            "work: stiff mass 1e-9, no limit: warned after 10 s, SIGINT at 24 s",
+            lambda t: [_run(scenario(t, _stiff))],
+            (130,),
+            ("slow run",),
+            signal_after=24.0,
+            signal_kind=signal.SIGINT,
+        ),
         _text_case("yaml: billion laughs (1.2 KB)", _billion_laughs, "YAML alias"),
-        _text_case("yaml: recursive alias", lambda: "name: x\nduration: 1\nagents: &a [*a]\n",
-                   "scenario"),
-        _text_case("yaml: 20000 aliases", lambda: "a: &a 1\nb: [" + ",".join(["*a"] * 20000)
-                   + "]\n", "alias"),
-        _text_case("yaml: nested 5000 deep", lambda: "name: " + "[" * 5000 + "]" * 5000 + "\n",
-                   "scenario"),
-        _text_case("yaml: 50 MB file", lambda: "# " + "x" * (50 * 2**20) + "\nname: x\n",
-                   "larger than"),
-        _text_case("yaml: !!python/object tag", lambda: "name: !!python/object/apply:os.system"
-                   " ['echo pwned']\n", "malformed YAML"),
-        _text_case("yaml: not UTF-8", lambda: "name: caf\udce9\n", "cannot read"),
+        _text_case(
+            "yaml: recursive alias",
+            lambda: "name: x\nduration: 1\nagents: &a [*a]\n",
+            "refers to its own anchor",
+        ),
+        _text_case(
+            "yaml: 20000 aliases",
+            lambda: "a: &a 1\nb: [" + ",".join(["*a"] * 20000) + "]\n",
+            "alias",
+        ),
+        _text_case(
+            "yaml: nested 5000 deep", lambda: "name: " + "[" * 5000 + "]" * 5000 + "\n", "nesting"
+        ),
+        _text_case(
+            "yaml: 50 MB file", lambda: "# " + "x" * (50 * 2**20) + "\nname: x\n", "larger than"
+        ),
+        _text_case(
+            "yaml: !!python/object tag",
+            lambda: "name: !!python/object/apply:os.system ['echo pwned']\n",
+            "malformed YAML",
+        ),
+        _text_case("yaml: not UTF-8", lambda: b"name: caf\xe9\n", "cannot read"),
         _text_case("yaml: empty file", lambda: "", "YAML mapping"),
     ]
     # 3. strict types and names
     out += [
         bad_value("type: duration true", lambda d: d.update(duration=True), "duration"),
-        bad_value("type: duration '0.5' (a string)", lambda d: d.update(duration="0.5"),
-                  "duration"),
+        bad_value(
+            "type: duration '0.5' (a string)", lambda d: d.update(duration="0.5"), "duration"
+        ),
         bad_value("type: mass false", lambda d: _m(d).update(mass=False), "agents[0].model.mass"),
         bad_value("type: Q_s true", lambda d: _c(d).update(Q_s=True), "agents[0].controller.Q_s"),
-        bad_value("type: initial q with a boolean", lambda d: _i(d).update(q=[True, 1.0, 0.0]),
-                  "agents[0].initial.q[0]"),
-        bad_value("type: substeps 2.0", lambda d: d.update(integrator={"substeps": 2.0}),
-                  "integrator.substeps"),
-        bad_value("type: substeps true", lambda d: d.update(integrator={"substeps": True}),
-                  "integrator.substeps"),
-        bad_value("type: integer of 400 digits", lambda d: d.update(duration=10**400),
-                  "duration"),
+        bad_value(
+            "type: initial q with a boolean",
+            lambda d: _i(d).update(q=[True, 1.0, 0.0]),
+            "agents[0].initial.q[0]",
+        ),
+        bad_value(
+            "type: substeps 2.0",
+            lambda d: d.update(integrator={"substeps": 2.0}),
+            "integrator.substeps",
+        ),
+        bad_value(
+            "type: substeps true",
+            lambda d: d.update(integrator={"substeps": True}),
+            "integrator.substeps",
+        ),
+        bad_value("type: integer of 400 digits", lambda d: d.update(duration=10**400), "duration"),
         bad_value("type: mass 1e12", lambda d: _m(d).update(mass=1e12), "agents[0].model.mass"),
-        bad_value("type: K_v a mapping", lambda d: _c(d, 1).update(reduced_damping={"a": 1}),
-                  "agents[1].controller.reduced_damping"),
+        bad_value(
+            "type: K_v a mapping",
+            lambda d: _c(d, 1).update(reduced_damping={"a": 1}),
+            "agents[1].controller.reduced_damping",
+        ),
         bad_value("type: agents a string", lambda d: d.update(agents="robot"), "agents"),
-        bad_value("type: extra key in initial", lambda d: _i(d).update(p=[0.0]),
-                  "agents[0].initial.p"),
+        bad_value(
+            "type: extra key in initial", lambda d: _i(d).update(p=[0.0]), "agents[0].initial.p"
+        ),
         bad_value("name: NUL byte", lambda d: d.update(name="run\x00x"), "name"),
         bad_value("name: 300 characters", lambda d: d.update(name="r" * 300), "name"),
         bad_value("name: '..'", lambda d: d.update(name=".."), "name"),
         bad_value("name: a path", lambda d: d.update(name="../../etc"), "name"),
-        bad_value("agent name: '..'", lambda d: d["agents"][0].update(name=".."),
-                  "agents[0].name"),
-        bad_value("agent name: NUL byte", lambda d: d["agents"][0].update(name="a\x00"),
-                  "agents[0].name"),
-        bad_value("agent name: 300 characters", lambda d: d["agents"][0].update(name="a" * 300),
-                  "agents[0].name"),
-        bad_value("agent name: starts with '-'", lambda d: d["agents"][0].update(name="-rf"),
-                  "agents[0].name"),
-        bad_value("agent name: unicode", lambda d: d["agents"][0].update(name="robot\u202e"),
-                  "agents[0].name"),
-        bad_value("agent name: a number", lambda d: d["agents"][0].update(name=7),
-                  "agents[0].name"),
+        bad_value("agent name: '..'", lambda d: d["agents"][0].update(name=".."), "agents[0].name"),
+        bad_value(
+            "agent name: NUL byte", lambda d: d["agents"][0].update(name="a\x00"), "agents[0].name"
+        ),
+        bad_value(
+            "agent name: 300 characters",
+            lambda d: d["agents"][0].update(name="a" * 300),
+            "agents[0].name",
+        ),
+        bad_value(
+            "agent name: starts with '-'",
+            lambda d: d["agents"][0].update(name="-rf"),
+            "agents[0].name",
+        ),
+        bad_value(
+            "agent name: unicode",
+            lambda d: d["agents"][0].update(name="robot\u202e"),
+            "agents[0].name",
+        ),
+        bad_value(
+            "agent name: a number", lambda d: d["agents"][0].update(name=7), "agents[0].name"
+        ),
         bad_value("formula: not finite", _inf_formula, "agents[0].model.constraints.A_s[0][0]"),
-        bad_value("formula: injection", lambda d: _formula(d, "__import__('os').system('x')"),
-                  "agents[0].model.constraints.A_s[0][0]"),
-        bad_value("formula: 1/0 at theta = 0", lambda d: _formula(d, "1/(theta-theta)"),
-                  "agents[0].model.constraints.A_s[0][0]"),
+        bad_value(
+            "formula: injection",
+            lambda d: _formula(d, "__import__('os').system('x')"),
+            "agents[0].model.constraints.A_s[0][0]",
+        ),
+        bad_value(
+            "formula: 1/0 at theta = 0",
+            lambda d: _formula(d, "1/(theta-theta)"),
+            "agents[0].model.constraints.A_s[0][0]",
+        ),
     ]
     # 4. URDF physics
     inertia = 'ixx="{}" ixy="0" ixz="0" iyy="{}" iyz="0" izz="{}"'
@@ -607,27 +852,51 @@ def cases() -> list[Case]:
         _urdf_case("urdf: negative mass", _first_mass("-1"), "mass -1"),
         _urdf_case("urdf: NaN mass", _first_mass("nan"), "not finite"),
         _urdf_case("urdf: mass not a number", _first_mass("heavy"), "not a number"),
-        _urdf_case("urdf: negative inertia", _first_inertia(inertia.format(-1, 1, 1)),
-                   "positive semidefinite"),
-        _urdf_case("urdf: triangle inequality", _first_inertia(inertia.format(1, 1, 5)),
-                   "triangle inequality"),
-        _urdf_case("urdf: off-diagonal too large", _first_inertia(
-            'ixx="1" ixy="3" ixz="0" iyy="1" iyz="0" izz="1"'), "positive semidefinite"),
+        _urdf_case(
+            "urdf: negative inertia",
+            _first_inertia(inertia.format(-1, 1, 1)),
+            "positive semidefinite",
+        ),
+        _urdf_case(
+            "urdf: triangle inequality",
+            _first_inertia(inertia.format(1, 1, 5)),
+            "triangle inequality",
+        ),
+        _urdf_case(
+            "urdf: off-diagonal too large",
+            _first_inertia('ixx="1" ixy="3" ixz="0" iyy="1" iyz="0" izz="1"'),
+            "positive semidefinite",
+        ),
         _urdf_case("urdf: all masses zero", _all_masses_zero, "no mass"),
-        _urdf_case("urdf: XXE entity", lambda text: text.replace(
-            "<robot", '<!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><robot', 1).replace(
-            'name="arm3"', 'name="&x;"', 1), "URDF"),
+        _urdf_case(
+            "urdf: XXE entity",
+            lambda text: text.replace(
+                "<robot", '<!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><robot', 1
+            ).replace('name="arm3"', 'name="&x;"', 1),
+            "URDF",
+        ),
         _mesh_case("mesh: ../secret/x.obj", "secret/x.obj", "../secret/x.obj", 2),
         _mesh_case("mesh: absolute path", "home/me/notes.obj", "{tmp}/home/me/notes.obj", 2),
-        _mesh_case("mesh: file:// absolute", "home/me/notes.obj",
-                   "file://{tmp}/home/me/notes.obj", 2),
+        _mesh_case(
+            "mesh: file:// absolute", "home/me/notes.obj", "file://{tmp}/home/me/notes.obj", 2
+        ),
         _mesh_case("mesh: symbolic link out of the folder", "secret/x.obj", "link.obj", 2),
-        _mesh_case("mesh: package:// escaping", "secret/x.obj",
-                   "package://../../../../../../../..{tmp}/secret/x.obj", 2),
-        _mesh_case("mesh: inside the robot folder, re-encoded", "robot/meshes/x.obj",
-                   "meshes/x.obj", 0),
-        _mesh_case("mesh: allowed by NHPBC_MESH_PATH, re-encoded", "shared/x.obj",
-                   "{tmp}/shared/x.obj", 0, env={"NHPBC_MESH_PATH": "{tmp}/shared"}),
+        _mesh_case(
+            "mesh: package:// escaping",
+            "secret/x.obj",
+            "package://../../../../../../../..{tmp}/secret/x.obj",
+            2,
+        ),
+        _mesh_case(
+            "mesh: inside the robot folder, re-encoded", "robot/meshes/x.obj", "meshes/x.obj", 0
+        ),
+        _mesh_case(
+            "mesh: allowed by NHPBC_MESH_PATH, re-encoded",
+            "shared/x.obj",
+            "{tmp}/shared/x.obj",
+            0,
+            env={"NHPBC_MESH_PATH": "{tmp}/shared"},
+        ),
     ]
     # 5. nhpbc plot on damaged runs, and smaller points
     out += [
@@ -638,18 +907,36 @@ def cases() -> list[Case]:
         _plot_case("plot: trajectory.npz garbage", _garbage("trajectory.npz", b"PK\x03\x04xx")),
         _plot_case("plot: trajectory.npz truncated", _truncate("trajectory.npz")),
         _plot_case("plot: trajectory.npz without t", _npz(x=np.zeros(3))),
-        _plot_case("plot: trajectory.npz pickled objects", _npz(
-            t=np.zeros(2), **{"a/q": np.array([{}, {}], dtype=object)})),
-        _plot_case("plot: trajectory.npz rows mismatch", _npz(
-            t=np.zeros(3), **{"proposed/q": np.zeros((2, 3))})),
+        _plot_case(
+            "plot: trajectory.npz pickled objects",
+            _npz(t=np.zeros(2), **{"a/q": np.array([{}, {}], dtype=object)}),
+        ),
+        _plot_case(
+            "plot: trajectory.npz rows mismatch",
+            _npz(t=np.zeros(3), **{"proposed/q": np.zeros((2, 3))}),
+        ),
         Case("plot: no such folder", lambda t: [["plot", "nowhere"]], (2,), ("not found",)),
-        Case("view: port in use, checked before the run", _port_taken, (2,), ("--port",),
-             check=lambda t, o: "output written" if (t / "out").exists() else None),
-        Case("view: Ctrl-C keeps the run's exit code", _view_setup, (0,), ("viewer stopped",),
-             signal_after=None),
+        Case(
+            "view: port in use, checked before the run",
+            _port_taken,
+            (2,),
+            ("--port",),
+            check=lambda t, o: "output written" if (t / "out").exists() else None,
+        ),
+        Case(
+            "view: Ctrl-C keeps the run's exit code",
+            _view_setup,
+            (0,),
+            ("viewer stopped",),
+            signal_after=None,
+        ),
         Case("validate: a directory", lambda t: [["validate", str(t)]], (2,), ("not found",)),
-        Case("run: scenario is /dev/zero", lambda t: [["run", "/dev/zero", "-o", "o"]], (2,),
-             ("scenario",)),
+        Case(
+            "run: scenario is /dev/zero",
+            lambda t: [["run", "/dev/zero", "-o", "o"]],
+            (2,),
+            ("scenario",),
+        ),
     ]
     return out
 
@@ -703,8 +990,9 @@ def execute(case: Case, base: Path) -> tuple[str, list[Outcome], str | None]:
                 case.damage(tmp / "d")  # type: ignore[attr-defined]
                 continue
             if command[0] == "__parallel__":
+                args = command[1:]
                 with ThreadPoolExecutor(2) as pool:
-                    both = list(pool.map(lambda _: run(command[1:], tmp, env), range(2)))
+                    both = list(pool.map(lambda _: run(args, tmp, env), range(2)))  # noqa: B023
                 outcomes += both
                 continue
             if command[0] == "__bind__":
@@ -720,9 +1008,17 @@ def execute(case: Case, base: Path) -> tuple[str, list[Outcome], str | None]:
                 outcomes.append(_view_interrupt(command[1:], tmp, env))
                 continue
             last = index == len(commands) - 1
-            outcomes.append(run(
-                command, tmp, env, case.signal_after if last else None, case.signal_kind,
-                case.umask))
+            outcomes.append(
+                run(
+                    command,
+                    tmp,
+                    env,
+                    case.signal_after if last else None,
+                    case.signal_kind,
+                    case.umask,
+                    case.signal_on_staging,
+                )
+            )
         problem = None
         final = outcomes[-1]
         allowed = case.codes
@@ -824,19 +1120,25 @@ def main() -> int:
         with ThreadPoolExecutor(args.jobs) as pool:
             for name, outcomes, problem in pool.map(lambda c: execute(c, Path(base)), runnable):
                 worst = max(outcomes, key=lambda o: o.seconds) if outcomes else None
-                rows.append({
-                    "case": name,
-                    "codes": [o.code for o in outcomes],
-                    "clean": problem is None,
-                    "problem": problem,
-                    "seconds": round(worst.seconds, 2) if worst else None,
-                    "peak_mib": round(max((o.peak_mib for o in outcomes), default=0.0), 1),
-                    "message": (outcomes[-1].stderr.strip().splitlines() or [""])[-1][:160]
-                    if outcomes else "",
-                })
+                rows.append(
+                    {
+                        "case": name,
+                        "codes": [o.code for o in outcomes],
+                        "clean": problem is None,
+                        "problem": problem,
+                        "seconds": round(worst.seconds, 2) if worst else None,
+                        "peak_mib": round(max((o.peak_mib for o in outcomes), default=0.0), 1),
+                        "message": (outcomes[-1].stderr.strip().splitlines() or [""])[-1][:160]
+                        if outcomes
+                        else "",
+                    }
+                )
                 mark = "ok " if problem is None else "BAD"
-                print(f"{mark} {name:<62} exit {rows[-1]['codes']} {rows[-1]['seconds']} s "
-                      f"{rows[-1]['peak_mib']} MiB {problem or ''}", flush=True)
+                print(
+                    f"{mark} {name:<62} exit {rows[-1]['codes']} {rows[-1]['seconds']} s "
+                    f"{rows[-1]['peak_mib']} MiB {problem or ''}",
+                    flush=True,
+                )
     stop.append(True)
     clean = sum(r["clean"] for r in rows)
     print(f"\n{clean} of {len(rows)} cases end cleanly; {len(skipped)} skipped (no mount)")
