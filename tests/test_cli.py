@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from conftest import SCENARIOS
 
 from nhpbc.cli import main
@@ -178,3 +179,113 @@ def test_a_large_team_runs_from_the_command_line_with_every_figure(tmp_path):
         assert {"trajectories.png", "trajectories_3d.png", "consensus.png"} <= figures
         summary = json.loads((out / "summary.json").read_text())
         assert len(summary["agents"]) == count
+
+
+def _saved_run(tmp_path):
+    out = tmp_path / "run"
+    code = main(
+        ["run", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--quiet", "--no-scene"]
+    )
+    assert code == 0
+    return out
+
+
+def _pickled(path):
+    np.savez(path, t=np.zeros(2), **{"blade/q": np.array([{}, {}], dtype=object)})
+
+
+def _rows(path):
+    np.savez(path, t=np.zeros(3), **{"blade/q": np.zeros((2, 3))})
+
+
+@pytest.mark.parametrize(
+    ("name", "damage", "fragment"),
+    [
+        ("summary.json", lambda p: p.write_bytes(b"\x00\xff{{{"), "summary.json is damaged"),
+        ("summary.json", lambda p: p.write_text("[1, 2]"), "not a JSON object"),
+        ("summary.json", lambda p: p.write_text("[" * 100000), "summary.json is damaged"),
+        ("summary.json", lambda p: p.write_text('{"figure_meta": [1]}'), "figure_meta"),
+        ("summary.json", lambda p: p.write_text(p.read_text()[:300]), "summary.json is damaged"),
+        ("trajectory.npz", lambda p: p.write_bytes(b"PK\x03\x04xx"), "trajectory.npz is damaged"),
+        ("trajectory.npz", lambda p: p.write_bytes(p.read_bytes()[:2000]), "is damaged"),
+        ("trajectory.npz", lambda p: np.savez(p, x=np.zeros(3)), "no time axis 't'"),
+        ("trajectory.npz", _pickled, "is damaged"),
+        ("trajectory.npz", _rows, "'blade/q' has (2, 3) rows, 't' has 3"),
+    ],
+)
+def test_plot_on_a_damaged_run_says_which_file(tmp_path, capsys, name, damage, fragment):
+    out = _saved_run(tmp_path)
+    before = sorted(p.name for p in (out / "figures").iterdir())
+    damage(out / name)
+    assert main(["plot", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("nhpbc: error: outdir: ") and fragment in err, err
+    assert "Traceback" not in err and "run the scenario again" in err
+    assert sorted(p.name for p in (out / "figures").iterdir()) == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".figures.tmp-")]
+
+
+def test_plot_records_its_figures_so_the_next_run_may_replace_them(tmp_path):
+    out = _saved_run(tmp_path)
+    assert main(["plot", str(out), "--format", "svg"]) == 0
+    manifest = json.loads((out / ".nhpbc-run.json").read_text())
+    assert "figures/trajectories.svg" in manifest["files"]
+    (out / "figures" / "mine.png").write_text("a user's figure")
+    code = main(["run", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--quiet"])
+    assert code == 2 and (out / "figures" / "mine.png").is_file()
+    (out / "figures" / "mine.png").unlink()
+    assert main(["run", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--quiet"]) == 0
+    assert not (out / "figures" / "trajectories.svg").exists()
+
+
+def test_view_checks_its_port_before_running(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        out = tmp_path / "v"
+        argv = ["view", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--port", str(port)]
+        assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"nhpbc: error: --port: port {port} on 127.0.0.1 cannot be used")
+    assert not out.exists()
+
+
+def test_ctrl_c_in_view_keeps_the_runs_exit_code(tmp_path, monkeypatch, capsys):
+    import time
+
+    import nhpbc.viz.scene as scene
+
+    class Socket:
+        def send_multipart(self, parts):
+            pass
+
+        def recv(self):
+            return b""
+
+    class Window:
+        zmq_socket = Socket()
+
+    class Viewer:
+        url = "http://127.0.0.1:0/static/"
+        window = Window()
+
+        def __init__(self, port=None):
+            pass
+
+        def start(self):
+            return self
+
+        def close(self):
+            pass
+
+    def interrupt(seconds):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(scene, "LiveViewer", Viewer)
+    monkeypatch.setattr(time, "sleep", interrupt)
+    argv = ["view", str(SCENARIOS / "knife_edge.yaml"), "-o", str(tmp_path / "v"), "--quiet"]
+    assert main(argv) == 0  # knife_edge converges: Ctrl-C stops the viewer, not the verdict
+    assert "viewer stopped" in capsys.readouterr().err

@@ -208,9 +208,7 @@ def test_a_run_that_logs_nothing_is_diverged_at_t0(tmp_path, monkeypatch):
     from nhpbc.simulation.result import AgentLog, SimulationResult
 
     def empty(agents, options, **kwargs):
-        logs = {
-            a.name: AgentLog(*(np.zeros((0, 1)) for _ in range(11))) for a in agents
-        }
+        logs = {a.name: AgentLog(*(np.zeros((0, 1)) for _ in range(11))) for a in agents}
         return SimulationResult(t=np.zeros(0), agents=logs, failure="state became non-finite")
 
     monkeypatch.setattr(nhpbc.simulation, "simulate", empty)
