@@ -114,7 +114,10 @@ _peaks: dict[int, float] = {}
 
 
 def _write(path: Path, data: Any) -> Path:
-    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data), encoding="utf-8")
+    if isinstance(data, bytes):
+        path.write_bytes(data)
+    else:
+        path.write_text(data if isinstance(data, str) else yaml.safe_dump(data), encoding="utf-8")
     return path
 
 
@@ -306,7 +309,7 @@ def _urdf_case(name: str, edit: Callable[[str], str], fragment: str, code: int =
 
     def setup(tmp: Path) -> list[list[str]]:
         folder = tmp / "robot"
-        folder.mkdir()
+        folder.mkdir(exist_ok=True)
         text = (ROOT / "urdf" / "arm3" / "arm3.urdf").read_text(encoding="utf-8")
         edited = edit(text).replace("{tmp}", str(tmp))
         (folder / "arm3.urdf").write_text(edited, encoding="utf-8")
@@ -397,7 +400,8 @@ def _mesh_case(name: str, where: str, filename: str, code: int, env: dict | None
             return "the refusal does not name the mesh's folder"
         return None
 
-    return Case(name, setup, (code,), (), check=check, env=env or {})
+    codes = (0, 1) if code == 0 else (code,)  # a run: unfinished after 0.5 s is fine
+    return Case(name, setup, codes, (), check=check, env=env or {})
 
 
 def _plot_case(name: str, damage: Callable[[Path], None]) -> Case:

@@ -309,3 +309,18 @@ def test_two_runs_to_one_folder_at_once_leave_one_valid_run(tmp_path):
     assert all(code in (0, 1) for code in codes), codes
     assert json.loads((out / "summary.json").read_text())["scenario"] == "bad_input_base"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.yaml"]
+
+
+def test_a_place_that_is_not_writable_is_refused_before_simulating(tmp_path, monkeypatch):
+    # As root, permission bits do not stop writes, so the check is exercised directly;
+    # benchmarks/failure_paths.py also runs it on a read-only mount.
+    real = os.access
+    monkeypatch.setattr(
+        output_dir.os,
+        "access",
+        lambda path, mode: False if Path(path) == tmp_path else real(path, mode),
+    )
+    with pytest.raises(ConfigurationError, match="is not writable"):
+        check_output(tmp_path / "out")
+    monkeypatch.setattr(output_dir.os, "access", real)
+    assert check_output(tmp_path / "out") == tmp_path / "out"
