@@ -232,6 +232,18 @@ def test_the_output_folder_follows_the_umask(tmp_path, umask, mode):
     assert os.stat(tmp_path / "out").st_mode & 0o777 == mode
 
 
+def test_an_empty_folder_nhpbc_made_is_listed_and_replaced(tmp_path):
+    out = tmp_path / "out"
+    with staged_output(out) as staging:
+        (staging / "figures").mkdir()
+        (staging / "summary.json").write_text("{}")
+    assert json.loads((out / MANIFEST).read_text())["files"] == ["figures", "summary.json"]
+    assert check_output(out) == out
+    with staged_output(out) as staging:
+        (staging / "summary.json").write_text("{}")
+    assert not (out / "figures").exists()
+
+
 def test_an_exception_while_staging_leaves_nothing(tmp_path):
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):

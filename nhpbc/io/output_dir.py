@@ -223,11 +223,13 @@ def _staging_prefix(destination: Path) -> str:
 
 
 def _listing(folder: Path) -> list[str]:
-    """Regular files below ``folder`` (relative POSIX paths), for its manifest."""
+    """Files below ``folder``, and folders left empty (relative POSIX paths), for its manifest."""
     files = []
-    for root, _, names in os.walk(folder, followlinks=False):
+    for root, dirs, names in os.walk(folder, followlinks=False):
         rel = Path(root).relative_to(folder)
         files.extend((rel / name).as_posix() for name in names if name != MANIFEST)
+        if not dirs and not names and rel != Path("."):
+            files.append(rel.as_posix())  # an empty folder nhpbc made is its own too
     return sorted(files)
 
 
