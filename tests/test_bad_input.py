@@ -301,9 +301,7 @@ CASES = [
         ["must be a number, got '0.5'", "without quotes"],
         id="duration-string",
     ),
-    pytest.param(
-        _set(_model, mass=False), "agents[0].model.mass", ["got false"], id="mass-false"
-    ),
+    pytest.param(_set(_model, mass=False), "agents[0].model.mass", ["got false"], id="mass-false"),
     pytest.param(
         _set(lambda d: d["agents"][0]["initial"], q=[True, 1.0, 0.0]),
         "agents[0].initial.q[0]",
@@ -391,19 +389,28 @@ CASES = [
         id="too-many-steps",
     ),
     pytest.param(
-        _set(lambda d: d, control_rate=1.0e5, duration=2.0, log_rate=10.0,
-             integrator={"substeps": 1000}),
+        _set(
+            lambda d: d,
+            control_rate=1.0e5,
+            duration=2.0,
+            log_rate=10.0,
+            integrator={"substeps": 1000},
+        ),
         "integrator.substeps",
         ["2e+08 Runge–Kutta steps"],
         id="too-many-substeps",
     ),
     # Issue 17: names are safe folder names and keys, checked before simulating.
     pytest.param(
-        _set(lambda d: d, name="run\x00x"), "name", ["characters a name may not use"],
+        _set(lambda d: d, name="run\x00x"),
+        "name",
+        ["characters a name may not use"],
         id="name-nul-byte",
     ),
     pytest.param(
-        _set(lambda d: d, name="r" * 300), "name", ["300 characters long", "at most 64"],
+        _set(lambda d: d, name="r" * 300),
+        "name",
+        ["300 characters long", "at most 64"],
         id="name-300-characters",
     ),
     pytest.param(_set(lambda d: d, name=".."), "name", ["'.' at the start"], id="name-dotdot"),
@@ -432,10 +439,14 @@ CASES = [
         id="agent-name-number",
     ),
     pytest.param(
-        _text("a: &a [x, x, x, x, x, x, x, x, x, x]\n"
-              + "".join(f"a{k}: &a{k} [{','.join([f'*a{k - 1}' if k > 1 else '*a'] * 10)}]\n"
-                        for k in range(1, 9))
-              + "name: bomb\nduration: 1\nagents: *a8\n"),
+        _text(
+            "a: &a [x, x, x, x, x, x, x, x, x, x]\n"
+            + "".join(
+                f"a{k}: &a{k} [{','.join([f'*a{k - 1}' if k > 1 else '*a'] * 10)}]\n"
+                for k in range(1, 9)
+            )
+            + "name: bomb\nduration: 1\nagents: *a8\n"
+        ),
         FILE + ":6:5",
         ["YAML aliases expand to more than 1,000,000 nodes"],
         id="yaml-billion-laughs",
