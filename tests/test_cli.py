@@ -289,3 +289,24 @@ def test_ctrl_c_in_view_keeps_the_runs_exit_code(tmp_path, monkeypatch, capsys):
     argv = ["view", str(SCENARIOS / "knife_edge.yaml"), "-o", str(tmp_path / "v"), "--quiet"]
     assert main(argv) == 0  # knife_edge converges: Ctrl-C stops the viewer, not the verdict
     assert "viewer stopped" in capsys.readouterr().err
+
+
+def test_plot_that_cannot_write_exits_one_and_keeps_the_figures(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    import nhpbc.io.saved_run as saved_run
+
+    out = _saved_run(tmp_path)
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "figures").iterdir()}
+
+    def read_only(src, dst):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(saved_run.os, "replace", read_only)
+    assert main(["plot", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"nhpbc: error: cannot write figures to {out / 'figures'}: ")
+    assert "EROFS" in err and "the figures there are as before" in err
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "figures").iterdir()} == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".figures.tmp-")]

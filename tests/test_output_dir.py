@@ -164,7 +164,8 @@ def test_an_io_error_while_saving_exits_one_and_keeps_the_earlier_run(
     monkeypatch.setattr(np, "savez_compressed", fail)
     assert _run(path, out) == 1
     err = capsys.readouterr().err
-    assert err.startswith(f"nhpbc: error: cannot save the run to {out}: {os.strerror(code)}")
+    prefix = f"nhpbc: error: the run was simulated but could not be saved to {out}: "
+    assert err.startswith(prefix + os.strerror(code)), err
     assert errno.errorcode[code] in err and "the folder is unchanged" in err
     assert "Traceback" not in err and err.count("\n") == 1
     assert (out / "summary.json").read_text() == before

@@ -53,10 +53,16 @@ class SaveError(NhpbcError):
         reason: what the operating system said.
     """
 
-    def __init__(self, path: Path | str, reason: str, kept: str = "") -> None:
+    def __init__(
+        self,
+        path: Path | str,
+        reason: str,
+        kept: str = "",
+        what: str = "the run was simulated but could not be saved to",
+    ) -> None:
         self.path = str(path)
         self.reason = reason
-        message = f"cannot save the run to {self.path}: {reason}"
+        message = f"{what} {self.path}: {reason}"
         message += f"; {kept}" if kept else "; the folder is unchanged"
         super().__init__(message)
 

@@ -103,7 +103,7 @@ def write_figures(
     try:
         staging = Path(tempfile.mkdtemp(prefix=".figures.tmp-", dir=folder))
     except OSError as error:
-        raise SaveError(folder, os_reason(error)) from error
+        raise SaveError(folder, os_reason(error), what="cannot write figures into") from error
     try:
         try:
             drawn = draw_figures(arrays, summary.get("figure_meta", {}), staging, fmt=fmt)
@@ -130,7 +130,9 @@ def write_figures(
             written.append(figures / path.name)
         add_to_manifest(folder, [f"figures/{p.name}" for p in written])
     except OSError as error:
-        raise SaveError(figures, os_reason(error), "the figures there are as before") from error
+        raise SaveError(
+            figures, os_reason(error), "the figures there are as before", "cannot write figures to"
+        ) from error
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return figures, written
