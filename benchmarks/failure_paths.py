@@ -63,6 +63,9 @@ class Case:
     signal_after: float | None = None  # send SIGINT/SIGTERM this long after the last start
     signal_kind: int = signal.SIGTERM
     signal_on_staging: bool = False  # count signal_after from when the staging folder appears
+    # count signal_after from when nhpbc is imported: a signal during the interpreter's
+    # start-up meets Python's default handlers, before nhpbc can install its own
+    signal_on_ready: bool = False
     needs_mount: bool = False
     env: dict[str, str] = field(default_factory=dict)
     umask: int | None = None
@@ -76,11 +79,15 @@ def run(
     signal_kind: int = signal.SIGTERM,
     umask: int | None = None,
     on_staging: bool = False,
+    on_ready: bool = False,
 ) -> Outcome:
-    """One nhpbc process, timed, its peak memory measured by wait4."""
+    """One nhpbc process, timed, its peak memory sampled from /proc."""
     start = time.perf_counter()
+    prefix = ["-m", "nhpbc.cli"]
+    if on_ready:
+        prefix = ["-c", _READY]
     process = subprocess.Popen(
-        [PYTHON, "-m", "nhpbc.cli", *command],
+        [PYTHON, *prefix, *command],
         cwd=cwd,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -88,7 +95,11 @@ def run(
         env={**os.environ, **env},
         preexec_fn=(lambda: os.umask(umask)) if umask is not None else None,
     )
+    ready = ""
     if signal_after is not None:
+        if on_ready:
+            assert process.stdout is not None
+            ready = process.stdout.readline()
         if on_staging:
             deadline = time.monotonic() + TIMEOUT
             while time.monotonic() < deadline and process.poll() is None:
@@ -103,6 +114,7 @@ def run(
         process.kill()
         out, err = process.communicate()
         return Outcome(None, out, err, time.perf_counter() - start, 0.0)
+    out = out if ready == "ready\n" or not ready else ready + out
     seconds = time.perf_counter() - start
     # communicate() reaped the child: its rusage is in RUSAGE_CHILDREN only as a
     # maximum over all children, so each process is measured by /proc instead.
@@ -111,6 +123,9 @@ def run(
 
 
 _peaks: dict[int, float] = {}
+
+#: nhpbc's command line, saying "ready" once imported.
+_READY = "import sys, nhpbc.cli as c; print('ready', flush=True); sys.exit(c.main(sys.argv[1:]))"
 
 
 def _write(path: Path, data: Any) -> Path:
@@ -579,7 +594,17 @@ def cases() -> list[Case]:
             lambda t: [_run(scenario(t, lambda d: d.update(duration=30.0)), "d")],
             (130,),
             ("interrupted",),
-            signal_after=4.0,
+            signal_after=3.0,
+            signal_on_ready=True,
+            signal_kind=signal.SIGINT,
+            check=_no_staging,
+        ),
+        Case(
+            "signal: SIGINT during start-up, before nhpbc is imported (a known limit)",
+            lambda t: [_run(scenario(t), "d")],
+            (130,),
+            ("interrupted",),
+            signal_after=0.5,
             signal_kind=signal.SIGINT,
             check=_no_staging,
         ),
@@ -588,11 +613,12 @@ def cases() -> list[Case]:
             lambda t: [_run(scenario(t, lambda d: d.update(duration=30.0)), "d")],
             (130,),
             ("terminated",),
-            signal_after=4.0,
+            signal_after=3.0,
+            signal_on_ready=True,
             check=_no_staging,
         ),
     ]
-    for delay in (0.0, 0.1, 0.4):
+    for delay in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
         out.append(
             Case(
                 f"signal: SIGTERM {delay} s into the write phase (figures)",
@@ -746,11 +772,12 @@ def cases() -> list[Case]:
             ("unfinished",),
         ),
         Case(
-            "work: stiff mass 1e-9, no limit: warned after 10 s, SIGINT at 24 s",
+            "work: stiff mass 1e-9, no limit: warned after 10 s, SIGINT at 16 s",
             lambda t: [_run(scenario(t, _stiff))],
             (130,),
             ("slow run",),
-            signal_after=24.0,
+            signal_after=16.0,
+            signal_on_ready=True,
             signal_kind=signal.SIGINT,
         ),
         _text_case("yaml: billion laughs (1.2 KB)", _billion_laughs, "YAML alias"),
@@ -1021,6 +1048,7 @@ def execute(case: Case, base: Path) -> tuple[str, list[Outcome], str | None]:
                     case.signal_kind,
                     case.umask,
                     case.signal_on_staging,
+                    case.signal_on_ready,
                 )
             )
         problem = None

@@ -177,7 +177,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as interrupt:
         what = "terminated (SIGTERM)" if isinstance(interrupt, Terminated) else "interrupted"
-        print(f"nhpbc: {what}; nothing was written", file=sys.stderr)
+        saved = getattr(interrupt, "saved", None)
+        done = f"the run was saved to {saved} first" if saved else "nothing was written"
+        print(f"nhpbc: {what}; {done}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader went away (e.g. `nhpbc validate ... | head`): stop quietly.

@@ -337,3 +337,29 @@ def test_a_place_that_is_not_writable_is_refused_before_simulating(tmp_path, mon
         check_output(tmp_path / "out")
     monkeypatch.setattr(output_dir.os, "access", real)
     assert check_output(tmp_path / "out") == tmp_path / "out"
+
+
+def test_a_signal_while_writing_is_held_to_the_end_of_the_block(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        with staged_output(out) as staging:
+            os.kill(os.getpid(), signal.SIGINT)  # held: the block goes on
+            (staging / "after.txt").write_text("written after the signal")
+            assert (staging / "after.txt").is_file()
+    assert list(tmp_path.iterdir()) == []  # raised before the move: staging removed
+
+
+def test_a_signal_during_the_move_is_delivered_once_saved(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real = output_dir._commit
+
+    def commit(staging, destination):
+        os.kill(os.getpid(), signal.SIGINT)
+        real(staging, destination)
+
+    monkeypatch.setattr(output_dir, "_commit", commit)
+    with pytest.raises(KeyboardInterrupt) as caught:
+        with staged_output(out) as staging:
+            (staging / "summary.json").write_text("{}")
+    assert caught.value.saved == out and (out / "summary.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

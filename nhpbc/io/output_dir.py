@@ -26,6 +26,7 @@ import errno
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -287,12 +288,44 @@ def _set_permissions(folder: Path) -> None:
 
 
 @contextmanager
+def deferred_signals() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM until the block ends, then deliver them.
+
+    A signal raised as an exception in the middle of a write can land in
+    library code that swallows it (a callback, a destructor: Python prints
+    "Exception ignored" and goes on). Held to the end of the block, it is
+    raised at a known place, where the staging folder is removed. Outside the
+    main thread signals cannot be held, and the block runs as it is.
+    """
+    pending: list[int] = []
+    kinds = (signal.SIGINT, signal.SIGTERM)
+    try:
+        previous = {kind: signal.signal(kind, lambda k, _: pending.append(k)) for kind in kinds}
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for kind, handler in previous.items():
+            signal.signal(kind, handler)
+        if pending:
+            handler = previous[pending[0]]
+            if callable(handler):
+                handler(pending[0], None)  # Ctrl-C: KeyboardInterrupt; nhpbc's SIGTERM: too
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), pending[0])
+
+
+@contextmanager
 def staged_output(destination: Path | str) -> Iterator[Path]:
     """Yield a staging folder that replaces ``destination`` on success.
 
     On any exception (KeyboardInterrupt included) the staging folder is
     removed and ``destination`` is left as it was. An error of the file
-    system becomes :class:`SaveError`.
+    system becomes :class:`SaveError`. SIGINT and SIGTERM that arrive while
+    the files are written are held and raised when the writing ends, before
+    the folder is moved into place (:func:`deferred_signals`).
     """
     destination = normalize_output(destination)
     try:
@@ -303,16 +336,22 @@ def staged_output(destination: Path | str) -> Iterator[Path]:
     except OSError as error:
         raise SaveError(destination, os_reason(error)) from error
     try:
-        _set_permissions(staging)
-        yield staging
-        write_manifest(staging, _listing(staging))
+        with deferred_signals():  # a signal meanwhile is raised here, at the end
+            _set_permissions(staging)
+            yield staging
+            write_manifest(staging, _listing(staging))
     except OSError as error:
         shutil.rmtree(staging, ignore_errors=True)
         raise SaveError(destination, os_reason(error)) from error
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    _commit(staging, destination)
+    try:
+        with deferred_signals():  # the two renames and the removal of the old run
+            _commit(staging, destination)
+    except KeyboardInterrupt as stop:
+        stop.saved = destination  # type: ignore[attr-defined]  # delivered once saved
+        raise
 
 
 def _commit(staging: Path, destination: Path) -> None:
