@@ -349,6 +349,18 @@ def test_a_signal_while_writing_is_held_to_the_end_of_the_block(tmp_path):
     assert list(tmp_path.iterdir()) == []  # raised before the move: staging removed
 
 
+def test_a_second_signal_while_writing_stops_at_once(tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        with staged_output(out) as staging:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert "send it again to stop at once" in capsys.readouterr().err
+            os.kill(os.getpid(), signal.SIGINT)  # raised here
+            (staging / "never.txt").write_text("not reached")
+    assert list(tmp_path.iterdir()) == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_a_signal_during_the_move_is_delivered_once_saved(tmp_path, monkeypatch):
     out = tmp_path / "out"
     real = output_dir._commit

@@ -299,8 +299,32 @@ def deferred_signals() -> Iterator[None]:
     """
     pending: list[int] = []
     kinds = (signal.SIGINT, signal.SIGTERM)
+    previous: dict[int, Any] = {}
+
+    def deliver(kind: int) -> None:
+        handler = previous[kind]
+        if callable(handler):
+            handler(kind, None)  # Ctrl-C: KeyboardInterrupt; nhpbc's SIGTERM: Terminated
+        elif handler == signal.SIG_DFL:
+            os.kill(os.getpid(), kind)
+
+    def hold(kind: int, frame: Any) -> None:
+        if pending:  # a second signal: the user insists, stop now
+            for each, handler in previous.items():
+                signal.signal(each, handler)
+            deliver(kind)
+            return
+        pending.append(kind)
+        print(
+            "nhpbc: stopping once the files being written are complete "
+            "(send it again to stop at once)",
+            file=sys.stderr,
+            flush=True,
+        )
+
     try:
-        previous = {kind: signal.signal(kind, lambda k, _: pending.append(k)) for kind in kinds}
+        for kind in kinds:
+            previous[kind] = signal.signal(kind, hold)
     except ValueError:  # not the main thread
         yield
         return
@@ -310,11 +334,7 @@ def deferred_signals() -> Iterator[None]:
         for kind, handler in previous.items():
             signal.signal(kind, handler)
         if pending:
-            handler = previous[pending[0]]
-            if callable(handler):
-                handler(pending[0], None)  # Ctrl-C: KeyboardInterrupt; nhpbc's SIGTERM: too
-            elif handler == signal.SIG_DFL:
-                os.kill(os.getpid(), pending[0])
+            deliver(pending[0])
 
 
 @contextmanager
