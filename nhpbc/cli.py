@@ -236,6 +236,7 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     scenario = load_scenario(args.scenario)
     output = args.output or Path("out") / scenario.name
     check_output(output)  # before simulating: never a run that cannot be saved there
+    fps = None if args.no_scene else _scene_rate(args.fps, scenario, quiet=args.quiet)
     limit = getattr(args, "wall_clock_limit", None)
     if limit is not None and not 0 < limit <= 1e7:
         from .exceptions import ConfigurationError
@@ -297,7 +298,7 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
 
     files = {}
     if not args.no_scene:
-        recording = _record_scene(scenario, arrays, meta, args.fps)
+        recording = _record_scene(scenario, arrays, meta, fps)
         if recording is not None:
             files["scene.html"] = recording.static_html(title=f"nhpbc: {scenario.name}")
             if scene_sink is not None:
@@ -364,6 +365,41 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
     written = "summary.json, trajectory.npz" + (", figures/" if figures else "")
     written += ", scene.html" if (output / "scene.html").is_file() else ""
     print(f"  results in {output}/ ({written})")
+
+
+def _scene_rate(requested: float | None, scenario: Any, quiet: bool = False) -> float:
+    """The frame rate of scene.html, checked before the run (``--fps``).
+
+    An explicit rate must be finite, in (0, MAX_FPS], and keep frames × agents
+    within :data:`~nhpbc.io.limits.MAX_SCENE_FRAMES`; the default rate is
+    lowered to fit instead.
+    """
+    import math
+
+    from .exceptions import ConfigurationError
+    from .io.limits import MAX_FPS, MAX_SCENE_FRAMES
+
+    if requested is not None and not (math.isfinite(requested) and 0 < requested <= MAX_FPS):
+        raise ConfigurationError("--fps", f"must be in (0, {MAX_FPS:g}], got {requested:g}")
+    agents = len(scenario.agents)
+    rate = scene_frame_rate(agents, requested)
+    frames = scenario.options.duration * rate * agents
+    if frames <= MAX_SCENE_FRAMES:
+        return rate
+    if requested is not None:
+        raise ConfigurationError(
+            "--fps",
+            f"{frames:.3g} frames × agents in scene.html, above the limit of "
+            f"{MAX_SCENE_FRAMES:,}",
+            "lower --fps, or leave the scene out with --no-scene",
+        )
+    fitted = MAX_SCENE_FRAMES / (scenario.options.duration * agents)
+    if not quiet:
+        print(
+            f"nhpbc: note: scene.html at {fitted:.3g} fps to stay within its size limit",
+            file=sys.stderr,
+        )
+    return fitted
 
 
 def scene_frame_rate(agents: int, requested: float | None = None) -> float:

@@ -310,3 +310,28 @@ def test_plot_that_cannot_write_exits_one_and_keeps_the_figures(tmp_path, capsys
     assert "EROFS" in err and "the figures there are as before" in err
     assert {p.name: p.stat().st_mtime_ns for p in (out / "figures").iterdir()} == before
     assert not [p for p in out.iterdir() if p.name.startswith(".figures.tmp-")]
+
+
+@pytest.mark.parametrize(
+    ("fps", "fragment"),
+    [("0", "must be in (0, 240]"), ("-1", "got -1"), ("nan", "got nan"), ("1e9", "got 1e+09")],
+)
+def test_a_bad_frame_rate_is_refused_before_the_run(tmp_path, capsys, fps, fragment):
+    out = tmp_path / "k"
+    argv = ["run", str(SCENARIOS / "knife_edge.yaml"), "-o", str(out), "--quiet", "--fps", fps]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("nhpbc: error: --fps: ") and fragment in err and not out.exists()
+
+
+def test_the_scene_frame_budget_in_both_directions(tmp_path, capsys, monkeypatch):
+    import nhpbc.io.limits as limits
+
+    monkeypatch.setattr(limits, "MAX_SCENE_FRAMES", 150)
+    scenario = str(SCENARIOS / "knife_edge.yaml")  # one agent, 15 s
+    base = ["run", scenario, "--quiet", "--no-figures"]
+    assert main([*base, "-o", str(tmp_path / "a"), "--fps", "10"]) == 0  # 150 frames
+    assert main([*base, "-o", str(tmp_path / "b"), "--fps", "10.5"]) == 2
+    assert "158 frames × agents in scene.html, above the limit of 150" in capsys.readouterr().err
+    assert main(["run", scenario, "--no-figures", "-o", str(tmp_path / "c")]) == 0
+    assert "scene.html at 10 fps" in capsys.readouterr().err  # the default, lowered

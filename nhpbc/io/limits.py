@@ -62,6 +62,10 @@ MAX_DIM = 1000
 MAX_RK_STEPS = 10**8
 #: Largest estimated size of a run's logs [bytes] (4 GiB).
 MAX_LOG_BYTES = 4 * 2**30
+#: Highest frame rate of scene.html (``--fps``) [Hz].
+MAX_FPS = 240.0
+#: Most frames × agents in scene.html; the default frame rate is lowered to fit.
+MAX_SCENE_FRAMES = 2_000_000
 #: Names of scenarios and agents: letters, digits, ``_ - . +``; not starting
 #: with ``.``, ``-`` or ``+`` (so never ``.``, ``..`` or an option).
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
