@@ -946,6 +946,31 @@ def cases() -> list[Case]:
             "plot: trajectory.npz rows mismatch",
             _npz(t=np.zeros(3), **{"proposed/q": np.zeros((2, 3))}),
         ),
+        *[
+            Case(
+                f"options: {' '.join(extra)}",
+                lambda t, extra=extra: [
+                    ["run", str(scenario(t)), "-o", "out", "--quiet", "--no-figures", *extra]
+                ],
+                (2,),
+                (extra[0],),
+                check=_nothing_written,
+            )
+            for extra in (
+                ("--fps", "1e9"),
+                ("--fps", "nan"),
+                ("--fps", "0"),
+                ("--wall-clock-limit", "nan"),
+                ("--wall-clock-limit", "0"),
+            )
+        ],
+        Case(
+            "options: view --port 70000",
+            lambda t: [["view", str(scenario(t)), "-o", "out", "--port", "70000"]],
+            (2,),
+            ("--port",),
+            check=_nothing_written,
+        ),
         Case("plot: no such folder", lambda t: [["plot", "nowhere"]], (2,), ("not found",)),
         Case(
             "view: port in use, checked before the run",
