@@ -618,6 +618,20 @@ def cases() -> list[Case]:
             check=_no_staging,
         ),
     ]
+    for kind, word in ((signal.SIGINT, "interrupted"), (signal.SIGTERM, "terminated")):
+        for delay in (0.0, 0.2, 0.5, 1.0, 2.0):  # loading modules, the scenario, simulating
+            out.append(
+                Case(
+                    f"signal: {signal.Signals(kind).name} {delay} s after nhpbc is imported",
+                    lambda t: [_run(scenario(t, lambda d: d.update(duration=30.0)), "d")],
+                    (130,),
+                    (word,),
+                    signal_after=delay,
+                    signal_on_ready=True,
+                    signal_kind=kind,
+                    check=_no_staging,
+                )
+            )
     for delay in (0.0, 0.05, 0.1, 0.2, 0.4, 0.8):
         out.append(
             Case(

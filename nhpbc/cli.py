@@ -150,14 +150,39 @@ def _on_sigterm(signum: int, frame: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``nhpbc`` console script."""
-    from .io.output_dir import SaveError
-    from .io.run_guard import WallClockExceeded
-
-    args = _parser().parse_args(argv)
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread (an embedding program): leave it be
         previous = None
+    try:
+        try:
+            args = _parser().parse_args(argv)
+        except KeyboardInterrupt as interrupt:
+            return _interrupted(interrupt)
+        return _main(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(interrupt: KeyboardInterrupt) -> int:
+    what = "terminated (SIGTERM)" if isinstance(interrupt, Terminated) else "interrupted"
+    saved = getattr(interrupt, "saved", None)
+    done = f"the run was saved to {saved} first" if saved else "nothing was written"
+    print(f"nhpbc: {what}; {done}", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _main(args: argparse.Namespace) -> int:
+    from .signals import deferred_signals
+
+    try:
+        # A signal while compiled modules initialise would become an ImportError.
+        with deferred_signals("its modules are loaded"):
+            from .io.output_dir import SaveError
+            from .io.run_guard import WallClockExceeded
+    except KeyboardInterrupt as interrupt:
+        return _interrupted(interrupt)
     try:
         if args.command == "run":
             return _run(args)
@@ -176,20 +201,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"nhpbc: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as interrupt:
-        what = "terminated (SIGTERM)" if isinstance(interrupt, Terminated) else "interrupted"
-        saved = getattr(interrupt, "saved", None)
-        done = f"the run was saved to {saved} first" if saved else "nothing was written"
-        print(f"nhpbc: {what}; {done}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted(interrupt)
     except BrokenPipeError:
         # The reader went away (e.g. `nhpbc validate ... | head`): stop quietly.
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -223,15 +241,26 @@ def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, 
 
 def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     """Simulate, summarise and write a run; ``scene_sink`` receives the scene recording."""
-    from .io.limits import start_state_problem
     from .io.output_dir import check_output
-    from .io.results import trajectory_arrays, write_run
-    from .io.run_guard import RunGuard
-    from .io.scenario import load_scenario
-    from .io.start_result import is_empty, start_only_result
-    from .simulation import simulate
-    from .simulation.analysis import Tolerances, summarize
-    from .viz.figures import draw_figures
+    from .signals import deferred_signals
+
+    # A signal during the import of a compiled module (matplotlib, meshcat's
+    # zmq) becomes an ImportError; held here, it is raised once they are loaded.
+    with deferred_signals("its modules are loaded"):
+        from .io.limits import start_state_problem
+        from .io.results import trajectory_arrays, write_run
+        from .io.run_guard import RunGuard
+        from .io.scenario import load_scenario
+        from .io.start_result import is_empty, start_only_result
+        from .simulation import simulate
+        from .simulation.analysis import Tolerances, summarize
+        from .viz.figures import draw_figures
+
+        if not args.no_scene:
+            try:
+                from .viz import scene  # noqa: F401  (loaded now, used by _record_scene)
+            except ImportError:
+                pass  # _record_scene warns and leaves scene.html out
 
     scenario = load_scenario(args.scenario)
     output = args.output or Path("out") / scenario.name
@@ -389,8 +418,7 @@ def _scene_rate(requested: float | None, scenario: Any, quiet: bool = False) -> 
     if requested is not None:
         raise ConfigurationError(
             "--fps",
-            f"{frames:.3g} frames × agents in scene.html, above the limit of "
-            f"{MAX_SCENE_FRAMES:,}",
+            f"{frames:.3g} frames × agents in scene.html, above the limit of {MAX_SCENE_FRAMES:,}",
             "lower --fps, or leave the scene out with --no-scene",
         )
     fitted = MAX_SCENE_FRAMES / (scenario.options.duration * agents)

@@ -26,7 +26,6 @@ import errno
 import json
 import os
 import shutil
-import signal
 import sys
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -35,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigurationError, NhpbcError
+from ..signals import deferred_signals
 
 #: Name of the manifest in every folder nhpbc writes (a small JSON file).
 MANIFEST = ".nhpbc-run.json"
@@ -285,56 +285,6 @@ def _remove_run(folder: Path, manifest: dict[str, Any] | None) -> list[str]:
 def _set_permissions(folder: Path) -> None:
     """Give the staging folder the mode a plain ``mkdir`` would (mkdtemp uses 0700)."""
     os.chmod(folder, 0o777 & ~_umask())
-
-
-@contextmanager
-def deferred_signals() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM until the block ends, then deliver them.
-
-    A signal raised as an exception in the middle of a write can land in
-    library code that swallows it (a callback, a destructor: Python prints
-    "Exception ignored" and goes on). Held to the end of the block, it is
-    raised at a known place, where the staging folder is removed. Outside the
-    main thread signals cannot be held, and the block runs as it is.
-    """
-    pending: list[int] = []
-    kinds = (signal.SIGINT, signal.SIGTERM)
-    previous: dict[int, Any] = {}
-
-    def deliver(kind: int) -> None:
-        handler = previous[kind]
-        if callable(handler):
-            handler(kind, None)  # Ctrl-C: KeyboardInterrupt; nhpbc's SIGTERM: Terminated
-        elif handler == signal.SIG_DFL:
-            os.kill(os.getpid(), kind)
-
-    def hold(kind: int, frame: Any) -> None:
-        if pending:  # a second signal: the user insists, stop now
-            for each, handler in previous.items():
-                signal.signal(each, handler)
-            deliver(kind)
-            return
-        pending.append(kind)
-        print(
-            "nhpbc: stopping once the files being written are complete "
-            "(send it again to stop at once)",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    try:
-        for kind in kinds:
-            previous[kind] = signal.signal(kind, hold)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        for kind, handler in previous.items():
-            signal.signal(kind, handler)
-        if pending:
-            deliver(pending[0])
 
 
 @contextmanager

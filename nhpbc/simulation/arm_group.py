@@ -404,7 +404,6 @@ class ArmGroup(AgentGroup):
         dH_dq = self._gravity(state) - self._coriolis(state)
         return state.qdot, tau - dH_dq
 
-
     # -- law -------------------------------------------------------------------
 
     def _team_terms(self, state: ArmState) -> tuple[Array, Array]:
