@@ -241,7 +241,7 @@ def test_batched_arm_run_equals_the_per_agent_run():
         options = dataclasses.replace(scenario.options, batch=batch)
         team = _Team(scenario.agents, options, None, scenario.graph)
         kinds = {type(g).__name__ for g in team.build_groups(batch)}
-        assert kinds == ({"PerAgentGroup"} if batch == "never" else {"ArmGroup"})
+        assert kinds == ({"PerAgentGroup"} if batch == "never" else {"FamilyGroup"})
         results[batch] = simulate(scenario.agents, options, graph=scenario.graph)
     a, b = results["never"], results["always"]
     assert a.failure is None and b.failure is None

@@ -251,3 +251,115 @@ def test_bad_robot_input_exits_2(tmp_path, capsys, changes, field):
     message = capsys.readouterr().err
     assert f"error: {field}" in message and "Traceback" not in message
     assert not out.exists()
+
+
+# -- over a batch axis (nhpbc.batching) ----------------------------------------
+
+
+def _placed_arm3(i: int) -> PinocchioModel:
+    """An arm3 with its own base placement and armature."""
+    robot = load_robot(ARM3)
+    place_in_world(robot, world_placement([0.5 * i, -0.3 * i, 0.1 * i], 0.7 * i))
+    return PinocchioModel(robot, armature=[0.1 + 0.05 * i, 0.02 * i, 0.0])
+
+
+@pytest.fixture(scope="module")
+def arm3_members():
+    return [_placed_arm3(i) for i in range(4)]
+
+
+def _member_states(members, seed):
+    rng = np.random.default_rng(seed)
+    q = np.array([rng.uniform(-2.0, 2.0, m.n) for m in members])
+    return q, rng.normal(0.0, 1.0, q.shape)
+
+
+def test_a_batch_of_arms_equals_each_arm_alone(arm3_members):
+    """Every method of the stacked model against each member's own, to round-off."""
+    from nhpbc.batching import stack
+
+    batch = stack(arm3_members)
+    assert batch.batch_size == 4 and batch is not arm3_members[0]
+    frames = np.array([arm3_members[0].frame_id(f) for f in ("ee_link", "link3") * 2])
+    for seed in range(3):
+        q, p = _member_states(arm3_members, seed)
+        state = batch.reduce(q, p)
+        for j, member in enumerate(arm3_members):
+            own = member.reduce(q[j], p[j])
+            for key in ("M", "M_t", "nu", "qdot", "p", "dH_dq", "dV_dq"):
+                expected = getattr(own, key)
+                scale = max(1.0, np.max(np.abs(expected)))
+                assert np.max(np.abs(getattr(state, key)[j] - expected)) <= 1e-12 * scale, key
+            assert np.allclose(batch.mass_matrix_jacobian(q)[j], member.mass_matrix_jacobian(q[j]))
+            assert batch.potential(q)[j] == pytest.approx(member.potential(q[j]), abs=1e-12)
+            assert batch.hamiltonian(q, p)[j] == pytest.approx(
+                member.hamiltonian(q[j], p[j]), rel=1e-12
+            )
+            x, J = batch.frame_position_jacobian(q, frames)
+            x_j, J_j = member.frame_position_jacobian(q[j], int(frames[j]))
+            assert np.allclose(x[j], x_j, atol=1e-14) and np.allclose(J[j], J_j, atol=1e-14)
+            assert np.allclose(batch.frame_position(q, frames)[j], x_j, atol=1e-14)
+            shared = batch.frame_position(q, int(frames[0]))  # one frame for every member
+            assert np.allclose(shared[j], member.frame_position(q[j], int(frames[0])), atol=1e-14)
+        qdot, p_dot = batch.dynamics(state, np.ones((4, 3)))
+        assert qdot is state.nu and np.array_equal(p_dot, 1.0 - state.dH_dq)
+    # One configuration for every member (each member's own model at the same q).
+    q0 = np.array([0.1, 0.2, -0.3])
+    assert np.allclose(batch.mass_matrix(q0)[2], arm3_members[2].mass_matrix(q0))
+    with pytest.raises(ValueError, match="q \\[N, n\\]"):
+        batch.mass_matrix(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="batched again"):
+        stack([batch, arm3_members[0]])
+
+
+def test_one_arm_over_rows_of_configurations(arm3):
+    """One agent's model takes q [..., n]: its rows in turn (the logs of a continuous run)."""
+    rng = np.random.default_rng(5)
+    q = rng.uniform(-2.0, 2.0, (2, 4, 3))
+    p = rng.normal(0.0, 1.0, (2, 4, 3))
+    state = arm3.reduce(q, p)
+    frame = arm3.frame_id("ee_link")
+    x, J = arm3.frame_position_jacobian(q, frame)
+    assert state.M.shape == (2, 4, 3, 3) and x.shape == (2, 4, 3) and J.shape == (2, 4, 3, 3)
+    for a in range(2):
+        for b in range(4):
+            own = arm3.reduce(q[a, b], p[a, b])
+            for key in ("M", "nu", "dH_dq", "dV_dq"):
+                assert np.allclose(getattr(state, key)[a, b], getattr(own, key), atol=1e-12)
+            x_ab, J_ab = arm3.frame_position_jacobian(q[a, b], frame)
+            assert np.allclose(x[a, b], x_ab) and np.allclose(J[a, b], J_ab)
+    assert np.allclose(arm3.frame_position(q, frame), x)
+    assert arm3.potential(q).shape == (2, 4) and isinstance(arm3.potential(q[0, 0]), float)
+
+
+def test_kept_kinematics_follow_the_configuration(arm3):
+    """The last kinematics of each frame are kept by the bytes of q, read-only."""
+    frame = arm3.frame_id("ee_link")
+    q = np.array([0.3, -0.2, 0.5])
+    x, J = arm3.frame_position_jacobian(q, frame)
+    again = arm3.frame_position_jacobian(q.copy(), frame)
+    assert again[0] is x and again[1] is J  # the same state: nothing recomputed
+    with pytest.raises(ValueError, match="read-only"):
+        x[0] = 1.0
+    q[1] += 0.4  # the same array, moved in place: computed afresh
+    moved, _ = arm3.frame_position_jacobian(q, frame)
+    fresh = PinocchioModel(load_robot(ARM3), armature=[0.1, 0.0, 0.0])
+    assert np.allclose(moved, fresh.frame_position(q, frame), atol=1e-15)
+    assert not np.allclose(moved, x)
+    other = arm3.frame_id("link3")  # another frame at the same q: its own entry
+    assert np.allclose(arm3.frame_position(q, other), fresh.frame_position(q, other))
+    assert arm3.frame_position_jacobian(q, frame)[0] is moved
+
+
+def test_arms_of_one_size_batch_together_whatever_their_urdf(ur5):
+    """The batch signature is the number of joints: UR3 and UR5 stack, arm3 and UR5 do not."""
+    from nhpbc.batching import signature, stack
+
+    ur3 = PinocchioModel(load_robot("ur3"), armature=0.02)
+    arm3 = PinocchioModel(load_robot(ARM3))
+    assert signature(ur3) == signature(ur5) != signature(arm3)
+    batch = stack([ur3, ur5])
+    q = np.array([[0.1, -1.0, 1.2, -1.5, -1.5, 0.0], [0.0, -1.2, 1.0, -1.0, -1.2, 0.3]])
+    M = batch.mass_matrix(q)
+    assert np.allclose(M[0], ur3.mass_matrix(q[0])) and np.allclose(M[1], ur5.mass_matrix(q[1]))
+    assert not np.allclose(M[0], ur5.mass_matrix(q[0]))

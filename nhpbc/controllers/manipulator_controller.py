@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from ..checks import as_matrix, as_vector, check_positive_definite
 from ..exceptions import ConfigurationError
+from ..linalg import mv
 from ..models.model import ReducedState
 from ..models.pinocchio_model import PinocchioModel
 from ..potentials.frame_position_potential import FramePositionPotential
@@ -31,10 +32,12 @@ from .ida_pbc import DesiredInertiaFunction, IdaPbcController
 
 
 class ManipulatorController(IdaPbcController):
-    """Joint- or task-space IDA-PBC of a :class:`PinocchioModel`."""
+    """Joint- or task-space IDA-PBC of a :class:`PinocchioModel`, over a batch axis.
 
-    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
-    batchable = False
+    Stacked by :mod:`nhpbc.batching` like every law: gains, targets and frame
+    indices carry the members' values [N, ...] (or are shared), and the
+    model is the members' batched :class:`PinocchioModel`.
+    """
 
     def __init__(
         self,
@@ -115,7 +118,7 @@ class ManipulatorController(IdaPbcController):
         super().__init__(model, potential, desired_inertia, damping=damping)
 
     def compute_input(self, state: ReducedState, mode: object = None) -> Array:
-        """τ = g(q) - ∂V_s/∂q - K_v q̇ when M_d = M; the general law otherwise.
+        """τ [..., n] = g(q) - ∂V_s/∂q - K_v q̇ when M_d = M; the general law otherwise.
 
         The short form is paper eq. feedback_law with M_d = M̃ = M, S = F = I,
         Y = 0 and J = 0, where the kinetic terms cancel exactly; a test checks
@@ -124,16 +127,16 @@ class ManipulatorController(IdaPbcController):
         if not self._plant_inertia:
             return super().compute_input(state, mode)
         assert self.K_v is not None
-        return state.dV_dq - self.desired_potential_gradient(state.q, mode) - self.K_v @ state.nu
+        return state.dV_dq - self.desired_potential_gradient(state.q, mode) - mv(self.K_v, state.nu)
 
     def compute_task_point(self, q: Array) -> Array | None:
-        """World position of the goal frame (the end effector)."""
+        """World position of the goal frame (the end effector) [..., 3]."""
         if self.frame_id is None:
             return None
         return self.pin_robot.frame_position(q, self.frame_id)
 
     def compute_goal_error(self, q: Array) -> GoalError | None:
-        """End-effector distance [m] and, for a joint goal, ‖q - q*‖ [rad]."""
+        """End-effector distance [m] and, for a joint goal, ‖q - q*‖ [rad] (one agent)."""
         if self.goal_q is None and self.goal_position is None:
             return None
         position = None

@@ -6,11 +6,26 @@ M(q) (CRBA), the gravity torque g(q), the potential energy and the Coriolis
 matrix C(q, q̇). The gradient of the Hamiltonian at fixed momenta needs
 ∂T/∂q at fixed velocity, which equals Cᵀ q̇ for any factorisation with
 Ṁ = C + Cᵀ (Pinocchio's): ∂H/∂q = g(q) - C(q, q̇)ᵀ q̇.
+
+Over a batch axis (docs/theory.md §11, :mod:`nhpbc.batching`): Pinocchio
+evaluates one configuration at a time, so N arms stacked into one model
+keep their N Pinocchio models (each member's own, with its base placement
+and armature) and a ``pin.Data`` each, and every method calls Pinocchio once
+per member behind the array interface: ``q`` [N, n] in, [N, ...] out. The
+model of one agent takes ``q`` [..., n] as well (its rows in turn, with its
+one Data), as the logs of a continuous run do. Per member and state,
+:meth:`~PinocchioModel.reduce` makes three Pinocchio calls (M, g and C) and
+the kinematics one per frame (its placement and Jacobian together); M⁻¹ p̃
+is one stacked solve for a batch, and Pinocchio's M⁻¹ for a single
+configuration (cheaper than a dense solve of one small system).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import copy
+from collections.abc import Callable, Sequence
+from itertools import repeat
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -18,19 +33,28 @@ import pinocchio as pin
 
 from ..checks import as_vector
 from ..exceptions import ConfigurationError, NotFound
+from ..linalg import mtv, solve
 from ..robots.loading import RobotDescription
 from .model import Array, ConstrainedModel, ReducedState
+
+_WORLD_ALIGNED = pin.LOCAL_WORLD_ALIGNED
+
+#: Frames whose kinematics a model keeps (the last state of each, see
+#: :meth:`PinocchioModel.frame_position_jacobian`); a law uses one or two.
+_KINEMATICS_KEPT = 8
 
 
 class PinocchioModel(ConstrainedModel):
     """A fixed-base, fully actuated robot whose joints each have one coordinate.
 
     Attributes:
-        robot: the loaded description (model and geometry).
+        robot: the loaded description (model and geometry); of the first
+            member for a batch.
+        pin_model: Pinocchio's model (of the first member for a batch: the
+            per-agent queries :meth:`frame_id`, :meth:`neutral` and
+            :meth:`check_configuration` answer for it).
+        batch_size: N for a batch of N members (:meth:`__batch__`); None for one agent.
     """
-
-    #: Written for one agent at a time (not yet over a batch axis, nhpbc.batching).
-    batchable = False
 
     k = 0
 
@@ -77,6 +101,12 @@ class PinocchioModel(ConstrainedModel):
             if np.any(values < 0):
                 raise ConfigurationError("armature", "must be ≥ 0")
             model.armature = np.array(values)
+        self.batch_size: int | None = None
+        self._pin_models = [model]
+        self._pin_datas = [self.data]
+        self._kinematics: dict[Any, tuple[Any, Array, Array]] = {}
+        self._views: dict[Any, list[Array]] = {}
+        self._live_views = _views_are_live(self.data)
         self._identity = np.eye(self.n)
         self._zeros_basis_jacobian = np.zeros((self.n, self.n, self.n))
         self._zero_Y = np.zeros((self.n, self.n))
@@ -93,43 +123,117 @@ class PinocchioModel(ConstrainedModel):
         M_inv = pin.computeMinverse(model, self.data, q_test)
         self._minverse_full = bool(np.allclose(M_inv, M_inv.T))
 
+    # -- a batch of arms (nhpbc.batching) ----------------------------------------
+
+    @classmethod
+    def __batch__(cls, members: Sequence[PinocchioModel]) -> PinocchioModel:
+        """One model of N members: their Pinocchio models, and a new ``pin.Data`` each.
+
+        A Data of the batch's own per member, so that a member listed twice
+        is not aliased and nothing else moves it between two calls.
+        """
+        if any(member.batch_size is not None for member in members):
+            raise ValueError("a batch of Pinocchio models cannot be batched again")
+        batched = copy.copy(members[0])
+        batched.batch_size = len(members)
+        batched._batch_q_shape = (len(members), batched.n)
+        batched._pin_models = [member.pin_model for member in members]
+        batched._pin_datas = [model.createData() for model in batched._pin_models]
+        batched._kinematics = {}
+        batched._views = {}
+        return batched
+
+    def __batch_signature__(self) -> tuple[Any, ...]:
+        """What members must share: the number of joints (and Pinocchio's conventions).
+
+        Every member is evaluated with its own Pinocchio model and frame
+        indices, so arms of one size batch together whatever their URDF.
+        """
+        return (self.n, self._crba_full, self._minverse_full)
+
+    def _map(self, function: Callable[..., Any], q: Array, *rows: Array) -> Array:
+        """``function(model, data, q, *rows)`` for each member, or each row of ``q``.
+
+        Args:
+            function: a Pinocchio call for one configuration.
+            q: configuration [n] or [..., n] (a batch: [N, n], or [n] for every member).
+            rows: more arguments with the batch axes of ``q`` in front (ν [..., n]).
+
+        Returns:
+            The results stacked [..., *result shape] (copies: nothing refers to a Data).
+        """
+        if self.batch_size is not None:
+            if q.shape != self._batch_q_shape:
+                q, *rows = self._broadcast_to_members(q, *rows)
+            # One Data per member: np.array copies the N results after the N calls.
+            return np.array(list(map(function, self._pin_models, self._pin_datas, q, *rows)))
+        if q.ndim == 1:
+            return np.array(function(self.pin_model, self.data, q, *rows))
+        batch = q.shape[:-1]
+        count = int(np.prod(batch))
+        args = zip(
+            q.reshape(count, self.n),
+            *[np.reshape(r, (count,) + r.shape[q.ndim - 1 :]) for r in rows],
+            strict=True,
+        )
+        model, data = self.pin_model, self.data
+        q_0, *rows_0 = next(args)
+        first = np.asarray(function(model, data, q_0, *rows_0))
+        out = np.empty((count,) + first.shape, dtype=first.dtype)
+        out[0] = first
+        # One Data for every row: each result is copied into out at once.
+        for i, (q_i, *rows_i) in enumerate(args, start=1):
+            out[i] = function(model, data, q_i, *rows_i)
+        return out.reshape(batch + first.shape)
+
+    def _broadcast_to_members(self, q: Array, *rows: Array) -> list[Array]:
+        """A configuration [n] (and its rows) for every member of a batch, or an error."""
+        if q.ndim != 1:
+            raise ValueError(f"a batch of {self.batch_size} arms takes q [N, n], got {q.shape}")
+        size = (self.batch_size,)
+        return [np.broadcast_to(a, size + np.shape(a)[-1:]) for a in (q, *rows)]
+
+    def _map_calls(self, function: Callable[..., Any], q: Array, *args: Any) -> list[Any]:
+        """``function(model, data, q, *args)`` of every member of a batch, as a list.
+
+        ``args``: one value for every member, or one per member (frame indices [N]).
+        """
+        if q.shape != self._batch_q_shape:
+            (q,) = self._broadcast_to_members(q)
+        return list(map(function, self._pin_models, self._pin_datas, q, *map(_members, args)))
+
     # -- declared pieces -----------------------------------------------------
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
-        """M(q) from CRBA (symmetrised; armature included)."""
-        M = pin.crba(self.pin_model, self.data, np.asarray(q, dtype=float))
+        """M(q) [..., n, n] from CRBA (symmetrised; armature included)."""
+        M = self._map(pin.crba, np.asarray(q, dtype=float))
         if self._crba_full:
-            return M.copy()
-        return np.triu(M) + np.triu(M, 1).T
+            return M
+        return np.triu(M) + np.swapaxes(np.triu(M, 1), -1, -2)
 
     def mass_matrix_jacobian(self, q: Array) -> Array:
-        """∂M/∂q [n, n, n] from Pinocchio's RNEA derivatives.
+        """∂M/∂q [..., n, n, n] from Pinocchio's RNEA derivatives.
 
         With v = 0, rnea(q, 0, e_j) = M(q) e_j + g(q), so ∂(M e_j)/∂q is the
         difference of the q-derivatives of RNEA at a = e_j and at a = 0.
         """
-        model, data = self.pin_model, self.data
-        zero = np.zeros(self.n)
-        base = pin.computeRNEADerivatives(model, data, q, zero, zero)[0].copy()
-        dM = np.empty((self.n, self.n, self.n))
-        for j in range(self.n):
-            dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, self._identity[j])[0]
-            dM[:, j, :] = dtau_dq - base
-        return dM
+        return self._map(_mass_matrix_jacobian, np.asarray(q, dtype=float))
 
     def _inverse_mass(self, q: Array) -> Array:
+        """M⁻¹ [n, n] of one configuration, from Pinocchio."""
         M_inv = pin.computeMinverse(self.pin_model, self.data, q)
         if self._minverse_full:
             return M_inv
         return np.triu(M_inv) + np.triu(M_inv, 1).T
 
-    def potential(self, q: Array) -> float:
-        """Gravitational potential energy [J]."""
-        return float(pin.computePotentialEnergy(self.pin_model, self.data, q))
+    def potential(self, q: Array) -> Array:
+        """Gravitational potential energy [...] [J] (a float for one configuration)."""
+        V = self._map(pin.computePotentialEnergy, np.asarray(q, dtype=float))
+        return float(V) if V.ndim == 0 else V
 
     def potential_gradient(self, q: Array) -> Array:
-        """Gravity torque g(q) = ∂V/∂q."""
-        return pin.computeGeneralizedGravity(self.pin_model, self.data, q).copy()
+        """Gravity torque g(q) = ∂V/∂q [..., n]."""
+        return self._map(pin.computeGeneralizedGravity, np.asarray(q, dtype=float))
 
     def input_matrix(self, q: Array) -> Array:
         """F = I: every joint is actuated."""
@@ -147,31 +251,32 @@ class PinocchioModel(ConstrainedModel):
         """No constraints: A is n × 0."""
         return np.zeros((self.n, 0))
 
+    def constraint_residual(self, q: Array, qdot: Array) -> Array:
+        """A^T q̇ [..., 0]: nothing to violate."""
+        return np.zeros(np.shape(qdot)[:-1] + (0,))
+
     # -- the reduced model, specialised (S = I, Y = 0) -----------------------
 
     def reduce(self, q: Array, p_t: Array) -> ReducedState:
-        """All terms at (q, p) with Pinocchio; see the module docstring."""
-        model, data = self.pin_model, self.data
+        """All terms at (q, p) [..., n] with Pinocchio; see the module docstring."""
+        q = np.asarray(q, dtype=float)
         M = self.mass_matrix(q)
-        # Pinocchio's M⁻¹ (from the articulated-body recursion) is cheaper
-        # than a dense solve; checked once at construction to be symmetric.
-        nu = self._inverse_mass(q) @ p_t
-        C = pin.computeCoriolisMatrix(model, data, q, nu)
-        g = pin.computeGeneralizedGravity(model, data, q).copy()
+        if q.ndim == 1 and self.batch_size is None:
+            # Pinocchio's M⁻¹ (from the articulated-body recursion) is cheaper
+            # than a dense solve; checked once at construction to be symmetric.
+            nu = self._inverse_mass(q) @ p_t
+        else:
+            nu = solve(M, p_t)  # one stacked solve: cheaper than N calls for M⁻¹
+        C = self._map(pin.computeCoriolisMatrix, q, nu)
+        g = self._map(pin.computeGeneralizedGravity, q)
+        identity = self._identity
         return ReducedState(
-            q=q,
-            p_t=p_t,
-            S=self._identity,
-            M=M,
-            M_t=M,
-            F_t=self._identity,
-            nu=nu,
-            qdot=nu,
-            p=p_t,
-            Y=self._zero_Y,
-            dH_dq=g - nu @ C,
-            dV_dq=g,
+            q, p_t, identity, M, M, identity, nu, nu, p_t, self._zero_Y, g - mtv(C, nu), g
         )
+
+    def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
+        """(q̇, ṗ) = (ν, τ - ∂H/∂q): paper eq. ham_imp_constr_eom with S = F = I and Y = 0."""
+        return state.qdot, tau - state.dH_dq
 
     # -- kinematics ------------------------------------------------------------
 
@@ -181,18 +286,98 @@ class PinocchioModel(ConstrainedModel):
             raise NotFound(field, "frame", frame, self.robot.frame_names)
         return int(self.pin_model.getFrameId(frame))
 
-    def frame_position(self, q: Array, frame_id: int) -> Array:
-        """World position of a frame [3]."""
-        pin.framesForwardKinematics(self.pin_model, self.data, q)
-        return self.data.oMf[frame_id].translation.copy()
+    def frame_position(self, q: Array, frame_id: int | npt.NDArray[np.int64]) -> Array:
+        """World position of a frame [..., 3] (a batch: ``frame_id`` may be one per member).
 
-    def frame_position_jacobian(self, q: Array, frame_id: int) -> tuple[Array, Array]:
-        """World position [3] and its Jacobian ∂x/∂q [3, n] of a frame."""
-        J = pin.computeFrameJacobian(
-            self.pin_model, self.data, q, frame_id, pin.LOCAL_WORLD_ALIGNED
-        )
-        # computeFrameJacobian ran the forward kinematics of q.
-        return self.data.oMf[frame_id].translation.copy(), J[:3].copy()
+        Read-only when it comes from the kept kinematics (see
+        :meth:`frame_position_jacobian`).
+        """
+        q = np.asarray(q, dtype=float)
+        kept = self._kinematics.get(_frame_key(frame_id))
+        if kept is not None and kept[0] == _state_key(q):
+            return kept[1]
+        return self._placements(q, frame_id, jacobian=False)[0]
+
+    def frame_position_jacobian(
+        self, q: Array, frame_id: int | npt.NDArray[np.int64]
+    ) -> tuple[Array, Array]:
+        """World position [..., 3] and its Jacobian ∂x/∂q [..., 3, n] of a frame.
+
+        A law asks for the same frame at the same state more than once (a
+        team member's z, then its network term): the model keeps the last
+        state of each frame, keyed by the bytes of ``q``, and hands out the
+        same read-only arrays.
+        """
+        q = np.asarray(q, dtype=float)
+        frame, state = _frame_key(frame_id), _state_key(q)
+        kept = self._kinematics.get(frame)
+        if kept is None or kept[0] != state:
+            x, J = self._placements(q, frame_id, jacobian=True)
+            assert J is not None
+            x.flags.writeable = False
+            J.flags.writeable = False
+            if len(self._kinematics) >= _KINEMATICS_KEPT:
+                self._kinematics.clear()
+            kept = self._kinematics[frame] = (state, x, J)
+        return kept[1], kept[2]
+
+    def _placements(self, q: Array, frame_id: Any, jacobian: bool) -> tuple[Array, Array | None]:
+        """A frame's world position [..., 3] and, with ``jacobian``, its ∂x/∂q [..., 3, n].
+
+        One Pinocchio call per member or row (computeFrameJacobian also runs
+        the forward kinematics and places the frame); the position is read
+        from the member's Data through a view of ``oMf[frame].translation``,
+        which Pinocchio updates in place, rather than through a new SE3.
+        """
+        if self.batch_size is not None:
+            if jacobian:
+                calls = self._map_calls(pin.computeFrameJacobian, q, frame_id, _WORLD_ALIGNED)
+                J = np.array(calls)[:, :3]
+            else:
+                self._map_calls(pin.framesForwardKinematics, q)
+                J = None
+            return np.array(self._translations(frame_id)), J
+        frame = int(frame_id)
+        model, data = self.pin_model, self.data
+        if q.ndim == 1:
+            if jacobian:
+                J = pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3]
+            else:
+                pin.framesForwardKinematics(model, data, q)
+                J = None
+            return np.array(self._translations(frame)[0]), J
+        batch = q.shape[:-1]
+        rows = q.reshape(-1, self.n)
+        x = np.empty((rows.shape[0], 3))
+        J_rows = np.empty((rows.shape[0], 3, self.n)) if jacobian else None
+        for i, q_i in enumerate(rows):
+            if J_rows is not None:
+                J_rows[i] = pin.computeFrameJacobian(model, data, q_i, frame, _WORLD_ALIGNED)[:3]
+            else:
+                pin.framesForwardKinematics(model, data, q_i)
+            x[i] = self._translations(frame)[0]
+        if J_rows is None:
+            return x.reshape(batch + (3,)), None
+        return x.reshape(batch + (3,)), J_rows.reshape(batch + (3, self.n))
+
+    def _translations(self, frame_id: Any) -> list[Array]:
+        """Each member's ``data.oMf[frame].translation``: kept views, or read afresh.
+
+        Pinocchio's bindings hand out views into Data (checked once per
+        model, :func:`_views_are_live`); with a binding that copied, kept
+        views would go stale, so they are then read after every call.
+        """
+        key = _frame_key(frame_id)
+        views = self._views.get(key)
+        if views is None:
+            frames = _members(frame_id)
+            views = [
+                data.oMf[frame].translation
+                for data, frame in zip(self._pin_datas, frames, strict=False)
+            ]
+            if self._live_views:
+                self._views[key] = views
+        return views
 
     def neutral(self) -> Array:
         """Pinocchio's neutral configuration."""
@@ -216,3 +401,39 @@ class PinocchioModel(ConstrainedModel):
     def describe(self) -> str:
         """Short description."""
         return f"urdf({self.robot.name}, {self.n} joints, source {self.robot.source})"
+
+
+def _members(arg: Any) -> Any:
+    """``arg`` member by member (one value: the same for every member)."""
+    if isinstance(arg, np.ndarray) and arg.ndim:
+        # Pinocchio's bindings take Python ints as indices.
+        return arg.tolist() if arg.dtype.kind in "iu" else arg
+    return repeat(int(arg) if isinstance(arg, (np.integer, np.ndarray)) else arg)
+
+
+def _frame_key(frame_id: Any) -> Any:
+    if isinstance(frame_id, (int, np.integer)):
+        return int(frame_id)
+    return np.asarray(frame_id).tobytes()
+
+
+def _state_key(q: Array) -> tuple[tuple[int, ...], bytes]:
+    return q.shape, q.tobytes()
+
+
+def _views_are_live(data: pin.Data) -> bool:
+    """Whether two reads of ``data.oMf[0].translation`` are views of the same memory."""
+    return bool(np.shares_memory(data.oMf[0].translation, data.oMf[0].translation))
+
+
+def _mass_matrix_jacobian(model: pin.Model, data: pin.Data, q: Array) -> Array:
+    """∂M/∂q [n, n, n] at one configuration (see PinocchioModel.mass_matrix_jacobian)."""
+    n = model.nv
+    zero = np.zeros(n)
+    identity = np.eye(n)
+    base = pin.computeRNEADerivatives(model, data, q, zero, zero)[0].copy()
+    dM = np.empty((n, n, n))
+    for j in range(n):
+        dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, identity[j])[0]
+        dM[:, j, :] = dtau_dq - base
+    return dM

@@ -83,7 +83,11 @@ class CoordinateVariable(CooperativeVariable):
 
 
 class FramePositionVariable(CooperativeVariable):
-    """World position of a robot frame (components selectable), Ψ from its Jacobian."""
+    """World position of a robot frame (components selectable), Ψ from its Jacobian.
+
+    Over a batch axis the frame may be each member's own (``frame_id`` [N]);
+    the components are structure (one set for the batch).
+    """
 
     def __init__(
         self,
@@ -95,15 +99,19 @@ class FramePositionVariable(CooperativeVariable):
         """Args: model: the robot; frame: its name; components: which of x, y, z."""
         self.model = model
         self.frame_id = model.frame_id(frame, f"{field}.frame")
-        self.components = list(components)
-        if not self.components or any(c not in (0, 1, 2) for c in self.components):
+        if not list(components) or any(c not in (0, 1, 2) for c in components):
             raise ConfigurationError(f"{field}.components", "use indices among 0, 1, 2 (x, y, z)")
+        # An index array: structure for nhpbc.batching (members must agree).
+        self.components = np.array(components, dtype=np.int64)
         self.dim = len(self.components)
+        self._all = self.components.tolist() == [0, 1, 2]
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """x(q)[components] and J[components]ᵀ."""
+        """x(q)[components] [..., ℓ] and J[components]ᵀ [..., n, ℓ]."""
         x, J = self.model.frame_position_jacobian(q, self.frame_id)
-        return x[self.components], J[self.components].T
+        if self._all:
+            return x, transpose(J)
+        return x[..., self.components], transpose(J[..., self.components, :])
 
 
 class CooperativeController(Controller):
