@@ -118,9 +118,10 @@ def _signature(value: Any, seen: dict[int, int]) -> Hashable:
     if attributes is None:
         return ("object", id(value))
     seen[key] = len(seen)
+    # The object's own opt-out; its family objects' are in their own signatures.
     return (
         type(value),
-        batchable(value),
+        bool(getattr(value, "batchable", True)),
         tuple((name, _signature(item, seen)) for name, item in attributes),
     )
 

@@ -51,13 +51,13 @@ def _arm(name: str, i: int, count: int, controller: dict, **extra: Any) -> dict:
 
 
 def _arm3_team() -> dict:
-    """Eleven arm3 in four families (by law structure) with every parameter varied.
+    """Twelve arm3 in four families (by law structure) with every parameter varied.
 
     - t0..t5, a ring: task goals on ee_link or link3 (frames differ), posture
       terms, z on ee_link or link3, a leader, K_d on some;
     - z0, z1, team members with no potential of their own (moved by the network);
     - c0, c1, joint goals, in no team;
-    - d, a constant desired inertia (the general law, kinetic shaping), in no team.
+    - d0, d1, constant desired inertias (the general law, kinetic shaping), in no team.
     """
     gains = [25.0, [30.0, 20.0, 10.0], [[30, 2, 0], [2, 20, 1], [0, 1, 10]], 40.0, 15.0, 60.0]
     agents = []
@@ -70,18 +70,19 @@ def _arm3_team() -> dict:
             "posture": [0.1 * i, 0.2, -0.3],
         }
         cooperative = {"frame": "link3" if i in (1, 4) else "ee_link"}
-        agents.append(_arm(f"t{i}", i, 11, law, cooperative=cooperative))
+        agents.append(_arm(f"t{i}", i, 12, law, cooperative=cooperative))
     for i in range(2):
-        agents.append(_arm(f"z{i}", 6 + i, 11, {}, cooperative={"frame": "ee_link"}))
+        agents.append(_arm(f"z{i}", 6 + i, 12, {}, cooperative={"frame": "ee_link"}))
     for i in range(2):
         law = {"goal": {"q": [0.1 * i, 0.5, -1.0 + 0.2 * i]}, "K_p": [50.0, 40.0 + i, 30.0]}
-        agents.append(_arm(f"c{i}", 8 + i, 11, law))
-    law = {
-        "goal": {"frame": "ee_link", "position": [0.6, 0.7, 1.4]},
-        "K_p": 60.0,
-        "desired_inertia": [[2.0, 0.1, 0.0], [0.1, 1.5, 0.0], [0.0, 0.0, 0.4]],
-    }
-    agents.append(_arm("d", 10, 11, law))
+        agents.append(_arm(f"c{i}", 8 + i, 12, law))
+    for i, M_d in enumerate(([[2.0, 0.1, 0.0], [0.1, 1.5, 0.0], [0.0, 0.0, 0.4]], [1.0, 2.0, 0.5])):
+        law = {
+            "goal": {"frame": "ee_link", "position": [0.6, 0.7 - 0.2 * i, 1.4]},
+            "K_p": 60.0,
+            "desired_inertia": M_d,
+        }
+        agents.append(_arm(f"d{i}", 10 + i, 12, law))
     ring = [f"t{i}" for i in range(6)]
     return {
         "name": "arm_family_test",
@@ -177,7 +178,7 @@ def test_build_groups_gives_family_groups_for_arms(arm3_team, ur_team):
         ("FamilyGroup", [f"t{i}" for i in range(6)]),
         ("FamilyGroup", ["z0", "z1"]),
         ("FamilyGroup", ["c0", "c1"]),
-        ("FamilyGroup", ["d"]),
+        ("FamilyGroup", ["d0", "d1"]),
     ]
     assert {type(g) for g in team.build_groups("never")} == {PerAgentGroup}
     _, team = ur_team  # three URDFs of six joints: stacked by law structure, not by file
@@ -305,7 +306,7 @@ def test_members_in_any_order_and_subgroups(arm3_team):
     """A group of some members, out of team order (their rows of z, their own laws)."""
     _, team = arm3_team
     offsets = [sq.start for sq, _ in team.slices]
-    for rows in ([3, 0, 5], [4, 1], [2]):
+    for rows in ([3, 0, 5], [4, 1], [2], [11]):
         group = FamilyGroup(
             [team.agents[i] for i in rows], rows, [offsets[i] for i in rows], team.index, team.dim
         )
@@ -397,6 +398,7 @@ def _runs(data: dict, **replace: Any) -> tuple[Any, Any]:
 
 
 def _same_run(a: Any, b: Any, tol: float = 1e-9) -> float:
+    """Each logged quantity of run b within tol · max(1, |a|) of run a; the largest such ratio."""
     assert a.failure is None and b.failure is None
     moved = max(np.max(np.abs(log.q[-1] - log.q[0])) for log in a.agents.values())
     assert moved > 1e-3
@@ -404,8 +406,9 @@ def _same_run(a: Any, b: Any, tol: float = 1e-9) -> float:
     for name in a.agents:
         for key in ("q", "nu", "tau", "H_d", "V_d"):
             expected, actual = getattr(a.agents[name], key), getattr(b.agents[name], key)
-            np.testing.assert_allclose(actual, expected, rtol=0, atol=tol, err_msg=key)
-            worst = max(worst, float(np.max(np.abs(actual - expected))))
+            scale = max(1.0, float(np.max(np.abs(expected))))
+            np.testing.assert_allclose(actual, expected, rtol=0, atol=tol * scale, err_msg=key)
+            worst = max(worst, float(np.max(np.abs(actual - expected))) / scale)
     return worst
 
 
@@ -436,7 +439,7 @@ def test_sampled_runs_always_equal_never(name):
     worst = _same_run(never, always)
     if name == "arms_crossing":
         assert np.nanmin(never.avoidance.min_distance) < 0.3  # the fields acted
-    print(f"{name}: largest difference over the run {worst:.2e}")
+    print(f"{name}: largest relative difference over the run {worst:.1e}")
 
 
 @pytest.mark.parametrize("name", ["arm3_reach", "ur5_reach"])

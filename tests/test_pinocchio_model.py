@@ -308,6 +308,13 @@ def test_a_batch_of_arms_equals_each_arm_alone(arm3_members):
     assert np.allclose(batch.mass_matrix(q0)[2], arm3_members[2].mass_matrix(q0))
     with pytest.raises(ValueError, match="q \\[N, n\\]"):
         batch.mass_matrix(np.zeros((3, 3)))
+    # A member listed twice has a Data of its own in the batch (no aliasing).
+    twice = stack([arm3_members[1], arm3_members[0], arm3_members[1]])
+    assert twice._pin_datas[0] is not twice._pin_datas[2]
+    q, p = _member_states(arm3_members[:3], 7)
+    M = twice.mass_matrix(q)
+    for j, member in enumerate([arm3_members[1], arm3_members[0], arm3_members[1]]):
+        assert np.allclose(M[j], member.mass_matrix(q[j]), atol=1e-14)
     with pytest.raises(ValueError, match="batched again"):
         stack([batch, arm3_members[0]])
 

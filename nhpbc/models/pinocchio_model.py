@@ -10,10 +10,10 @@ matrix C(q, q̇). The gradient of the Hamiltonian at fixed momenta needs
 Over a batch axis (docs/theory.md §11, :mod:`nhpbc.batching`): Pinocchio
 evaluates one configuration at a time, so N arms stacked into one model
 keep their N Pinocchio models (each member's own, with its base placement
-and armature) and a ``pin.Data`` each, and every method calls Pinocchio once
-per member behind the array interface: ``q`` [N, n] in, [N, ...] out. The
-model of one agent takes ``q`` [..., n] as well (its rows in turn, with its
-one Data), as the logs of a continuous run do. Per member and state,
+and armature) and ``pin.Data``, and every method calls Pinocchio once per
+member behind the array interface: ``q`` [N, n] in, [N, ...] out. The model
+of one agent takes ``q`` [..., n] as well (its rows in turn, with its one
+Data), as the logs of a continuous run do. Per member and state,
 :meth:`~PinocchioModel.reduce` makes three Pinocchio calls (M, g and C) and
 the kinematics one per frame (its placement and Jacobian together); M⁻¹ p̃
 is one stacked solve for a batch, and Pinocchio's M⁻¹ for a single
@@ -127,10 +127,12 @@ class PinocchioModel(ConstrainedModel):
 
     @classmethod
     def __batch__(cls, members: Sequence[PinocchioModel]) -> PinocchioModel:
-        """One model of N members: their Pinocchio models, and a new ``pin.Data`` each.
+        """One model of N members: their Pinocchio models and ``pin.Data``.
 
-        A Data of the batch's own per member, so that a member listed twice
-        is not aliased and nothing else moves it between two calls.
+        Every call passes its configuration and copies its results before
+        the next call on the same Data, so a batch shares the members' own
+        Data (the stacked model and the stacked law's model then work in the
+        same, warm memory); a member listed twice gets a second Data.
         """
         if any(member.batch_size is not None for member in members):
             raise ValueError("a batch of Pinocchio models cannot be batched again")
@@ -138,7 +140,12 @@ class PinocchioModel(ConstrainedModel):
         batched.batch_size = len(members)
         batched._batch_q_shape = (len(members), batched.n)
         batched._pin_models = [member.pin_model for member in members]
-        batched._pin_datas = [model.createData() for model in batched._pin_models]
+        seen: set[int] = set()
+        batched._pin_datas = []
+        for member in members:
+            fresh = id(member) in seen
+            seen.add(id(member))
+            batched._pin_datas.append(member.pin_model.createData() if fresh else member.data)
         batched._kinematics = {}
         batched._views = {}
         return batched
@@ -206,7 +213,10 @@ class PinocchioModel(ConstrainedModel):
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
         """M(q) [..., n, n] from CRBA (symmetrised; armature included)."""
-        M = self._map(pin.crba, np.asarray(q, dtype=float))
+        return self._mass_matrix(np.asarray(q, dtype=float))
+
+    def _mass_matrix(self, q: Array) -> Array:
+        M = self._map(pin.crba, q)
         if self._crba_full:
             return M
         return np.triu(M) + np.swapaxes(np.triu(M, 1), -1, -2)
@@ -260,7 +270,7 @@ class PinocchioModel(ConstrainedModel):
     def reduce(self, q: Array, p_t: Array) -> ReducedState:
         """All terms at (q, p) [..., n] with Pinocchio; see the module docstring."""
         q = np.asarray(q, dtype=float)
-        M = self.mass_matrix(q)
+        M = self._mass_matrix(q)
         if q.ndim == 1 and self.batch_size is None:
             # Pinocchio's M⁻¹ (from the articulated-body recursion) is cheaper
             # than a dense solve; checked once at construction to be symmetric.
