@@ -445,16 +445,22 @@ def test_sampled_runs_always_equal_never(name):
 @pytest.mark.parametrize("name", ["arm3_reach", "ur5_reach"])
 def test_continuous_logs_of_an_arm_at_once_equal_row_by_row(name, monkeypatch):
     """A lone arm in continuous mode: its log rows evaluated as one batch of rows."""
-    import nhpbc.simulation.simulator as simulator
+    import nhpbc.simulation.logs as logs
 
     scenario = load_scenario(ROOT / "scenarios" / f"{name}.yaml")
     options = dataclasses.replace(scenario.options, duration=1.0)
-    team = _Team(scenario.agents, options, None, scenario.graph)
-    x = team.initial_state()
-    modes = [None] * len(team.agents)
-    assert simulator._log_rows_batched(team, [(0.0, x, modes, [0]), (0.1, x + 0.01, modes, [0])])
+    calls = []
+    original = logs._rows_at_once
+
+    def spy(*args):
+        rows = original(*args)
+        calls.append(rows is not None)
+        return rows
+
+    monkeypatch.setattr(logs, "_rows_at_once", spy)
     at_once = simulate(scenario.agents, options)
-    monkeypatch.setattr(simulator, "_log_rows_batched", lambda team, samples: {})
+    assert any(calls)  # the arm's rows were evaluated at once
+    monkeypatch.setattr(logs, "_rows_at_once", lambda *args: None)
     per_row = simulate(scenario.agents, options)
     for agent, log in per_row.agents.items():
         other = at_once.agents[agent]

@@ -198,8 +198,9 @@ def test_potential_gradients_match_finite_differences(key):
 def test_batch_of_n_equals_each_member_alone(key):
     """The family's methods over [N, ...] against one state at a time (batchable families)."""
     scenario, agent = _load(key)
-    if not (batchable(agent.model) and batchable(agent.controller)):
-        pytest.skip(f"{key[1].__name__} is not written over a batch axis yet")
+    assert batchable(agent.model) and batchable(agent.controller), (
+        f"{key[1].__name__} must be written over a batch axis (docs/extending.md)"
+    )
     team = Team(scenario.agents, scenario.options, None, scenario.graph)
     i = team.index[agent.name]
     copies = [agent] * N

@@ -44,6 +44,13 @@ CROWD_RTOL = 1e-3
 CROWD = 8
 #: Crowd scenarios by name (also found by the rule above).
 CROWD_SCENARIOS = {"swap_8_ddr", "swarm_100_ddr"}
+#: Continuous runs whose agents nhpbc batches and the reference did not: the
+#: adaptive integrator turns the batch's last-digit rounding into differences
+#: at its own tolerance (arms_crossing: 2.8e-8 at 0.25 s with rtol 1e-9), so
+#: here nhpbc also steps every agent alone (the same methods, a batch of one)
+#: and the batched evaluation is compared with the per-agent one at seeded
+#: states in tests/test_arm_group.py and tests/test_families.py.
+ONE_BY_ONE = {"arms_crossing"}
 #: Per-agent quantities compared by name on ``result.agents[name]``.
 QUANTITIES = ("q", "nu", "p_t", "tau", "H_d", "V_d")
 #: Horizon of the test run [s]; None: the scenario's full duration. A
@@ -227,6 +234,8 @@ def test_run_matches_reference(name):
     full_duration = float(data["duration"])
     data["duration"] = horizon(name, data)
     crowd = is_crowd(name, data)
+    if name in ONE_BY_ONE:
+        data = adapters.reference_data(data)
 
     start = time.perf_counter()
     ref_scenario, new_scenario = adapters.load_pair(data)

@@ -1,6 +1,5 @@
 """Simulation: integrators, hybrid events, logs, and batched groups of agents."""
 
-from .arm_group import ArmGroup
 from .groups import AgentGroup, FamilyGroup, NetworkArrays, PerAgentGroup
 from .result import AgentLog, SimulationResult, SwitchEvent
 from .simulator import Agent, SimulationOptions, simulate
@@ -10,7 +9,6 @@ __all__ = [
     "AgentGroup",
     "AgentLog",
     "FamilyGroup",
-    "ArmGroup",
     "NetworkArrays",
     "PerAgentGroup",
     "SimulationOptions",

@@ -84,22 +84,16 @@ class Team:
 
         Agents whose model and law are written over a batch axis
         (:mod:`nhpbc.batching`) are grouped by (model class, law class,
-        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; arms
-        that do not react to avoidance go to their own group. Groups are
-        ordered by their first member; every agent is in exactly one.
+        signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; the
+        others are evaluated one by one. Groups are ordered by their first
+        member; every agent is in exactly one.
         """
-        from .arm_group import ArmGroup
-
         offsets = [sq.start for sq, _ in self.slices]
         kinds: dict[tuple[Any, ...], list[int]] = {}
         if batch != "never":
             for i, agent in enumerate(self.agents):
                 key = _family_class_key(agent, i in self.cooperative)
-                if key is not None:
-                    pass
-                elif ArmGroup.accepts(agent) and not self._reacts(i):
-                    key = (ArmGroup, agent.model.n)
-                else:
+                if key is None:
                     continue
                 kinds.setdefault(key, []).append(i)
         smallest = 1 if batch == "always" else BATCH_THRESHOLD
@@ -147,10 +141,6 @@ class Team:
                 groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
         self.batched = batched
         return groups
-
-    def _reacts(self, i: int) -> bool:
-        """Agent i's controller reacts to the sensed repulsion."""
-        return self.avoidance is not None and self.avoidance.repulsions[i] is not None
 
     def first_diverged(self, groups: list[AgentGroup], states: list[Any]) -> int | None:
         """Team index of the first agent whose state is non-finite or out of bounds."""

@@ -529,6 +529,7 @@ class UnderactuatedGroup(AgentGroup):
         p_dot = arrays.input_force(c, s, tau) - arrays.potential_gradient(c, s)
         return state.p_t, p_dot
 
+
     # -- the design's pieces, once per state -----------------------------------
 
     def _kinetic(self, state: UnderactuatedState) -> tuple[Array, Array]:
