@@ -794,7 +794,9 @@ def cases() -> list[Case]:
             signal_on_ready=True,
             signal_kind=signal.SIGINT,
         ),
-        _text_case("yaml: billion laughs (1.2 KB)", _billion_laughs, "YAML alias"),
+        _text_case(
+            "yaml: billion laughs (513 bytes, 9^10 nodes expanded)", _billion_laughs, "YAML alias"
+        ),
         _text_case(
             "yaml: recursive alias",
             lambda: "name: x\nduration: 1\nagents: &a [*a]\n",
