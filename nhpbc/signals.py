@@ -35,7 +35,7 @@ def deferred_signals(until: str = "the files being written are complete") -> Ite
     Args:
         until: what the block completes, for the message shown at a signal.
     """
-    pending: list[int] = []
+    pending: list[int] = []  # signal numbers
     kinds = (signal.SIGINT, signal.SIGTERM)
     previous: dict[int, Any] = {}
 
@@ -68,7 +68,7 @@ def deferred_signals(until: str = "the files being written are complete") -> Ite
     try:
         yield
     finally:
-        for kind, handler in previous.items():
-            signal.signal(kind, handler)
+        for held, handler in previous.items():
+            signal.signal(held, handler)
         if pending:
             deliver(pending[0])

@@ -231,7 +231,7 @@ def _staging_prefix(destination: Path) -> str:
 
 def _listing(folder: Path) -> list[str]:
     """Files below ``folder``, and folders left empty (relative POSIX paths), for its manifest."""
-    files = []
+    files: list[str] = []
     for root, dirs, names in os.walk(folder, followlinks=False):
         rel = Path(root).relative_to(folder)
         files.extend((rel / name).as_posix() for name in names if name != MANIFEST)

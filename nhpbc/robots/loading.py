@@ -310,7 +310,9 @@ def resolve_mesh(filename: str, urdf_path: Path, package_dirs: Sequence[str | Pa
             candidate = Path(folder) / rest
             if candidate.exists():
                 return candidate
-        raise FileNotFoundError(f"not found in the package folders ({', '.join(package_dirs)})")
+        raise FileNotFoundError(
+            f"not found in the package folders ({', '.join(map(str, package_dirs))})"
+        )
     if filename.startswith("file://"):
         filename = filename.removeprefix("file://")
     path = Path(filename)

@@ -209,13 +209,13 @@ def parsed_mesh(path: Path) -> ParsedMeshGeometry:
         raise
     except Exception as error:  # trimesh raises many kinds on a damaged file
         raise ValueError(f"cannot parse mesh {path}: {error}") from error
-    vertices = np.asarray(getattr(mesh, "vertices", ()), dtype=float)
+    vertices = np.asarray(getattr(mesh, "vertices", ()), dtype=np.float64)
     faces = np.asarray(getattr(mesh, "faces", ()), dtype=np.int64)
     if vertices.ndim != 2 or faces.ndim != 2 or not len(faces) or not np.isfinite(vertices).all():
         raise ValueError(f"mesh {path} holds no finite triangles")
     if int(faces.max()) >= len(vertices) or int(faces.min()) < 0:
         raise ValueError(f"mesh {path} has faces that name missing vertices")
-    normals = np.asarray(mesh.vertex_normals, dtype=float)
+    normals = np.asarray(mesh.vertex_normals, dtype=np.float64)  # type: ignore[attr-defined]
     return ParsedMeshGeometry(vertices, faces, normals)
 
 
