@@ -254,8 +254,9 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
         from .io.start_result import is_empty, start_only_result
         from .simulation import simulate
         from .simulation.analysis import Tolerances, summarize
-        from .viz.figures import draw_figures
 
+        if not args.no_figures:  # matplotlib only when figures are drawn
+            from .viz.figures import draw_figures
         if not args.no_scene:
             try:
                 from .viz import scene  # noqa: F401  (loaded now, used by _record_scene)

@@ -104,7 +104,11 @@ def vector(*entries: Array | float, batched: bool | None = None) -> Array:
         batched = any(isinstance(entry, np.ndarray) and entry.ndim for entry in entries)
     if not batched:
         return np.array(entries, dtype=float)
-    return np.stack(np.broadcast_arrays(*entries), axis=-1)
+    batch = np.broadcast_shapes(*(np.shape(entry) for entry in entries))
+    out = np.empty(batch + (len(entries),))
+    for i, entry in enumerate(entries):  # one assignment per entry: no temporary stacks
+        out[..., i] = entry
+    return out
 
 
 def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Array:
@@ -116,9 +120,12 @@ def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Arra
         batched = any(isinstance(e, np.ndarray) and e.ndim for row in rows for e in row)
     if not batched:
         return np.array(rows, dtype=float)
-    flat = [entry for row in rows for entry in row]
-    stacked = np.stack(np.broadcast_arrays(*flat), axis=-1)
-    return stacked.reshape(stacked.shape[:-1] + (len(rows), len(rows[0])))
+    batch = np.broadcast_shapes(*(np.shape(entry) for row in rows for entry in row))
+    out = np.empty(batch + (len(rows), len(rows[0])))
+    for i, row in enumerate(rows):
+        for j, entry in enumerate(row):
+            out[..., i, j] = entry
+    return out
 
 
 def batch_shape(q: Array) -> tuple[int, ...]:
