@@ -404,7 +404,7 @@ class IntegratorSpec(_Strict):
     )
     batch: Literal["auto", "always", "never"] = Field(
         "auto",
-        description="sampled mode: step agents of one batchable model and law as one group "
+        description="step agents of one batchable model and law as one group "
         "(auto: groups of 2 or more; always: also a lone agent; never: every agent alone); "
         "results agree to round-off",
     )
