@@ -161,7 +161,7 @@ def test_an_io_error_while_saving_exits_one_and_keeps_the_earlier_run(
     def fail(*args, **kwargs):
         raise OSError(code, os.strerror(code))
 
-    monkeypatch.setattr(np, "savez_compressed", fail)
+    monkeypatch.setattr(np, "savez", fail)
     assert _run(path, out) == 1
     err = capsys.readouterr().err
     prefix = f"nhpbc: error: the run was simulated but could not be saved to {out}: "

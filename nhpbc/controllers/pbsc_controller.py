@@ -67,7 +67,7 @@ class PbscMode(NamedTuple):
     """Index of the current desired r and the time it was selected, per member."""
 
     step: npt.NDArray[np.int64]  #: position in r_sequence [...]
-    since: Array  #: time the current r_d was selected [...] [s]
+    since: Array  #: time the current r_d was selected, per member [s]
 
 
 class PbscController(IdaPbcController):

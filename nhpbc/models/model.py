@@ -129,7 +129,7 @@ class ConstrainedModel(ABC):
         return complex_step_jacobian(self.mass_matrix, q)
 
     def potential(self, q: Array) -> Array:
-        """Potential energy V(q) [...] [J]; zero unless overridden."""
+        """Potential energy V(q), one per member [J]; zero unless overridden."""
         return np.zeros(q.shape[:-1])
 
     def potential_gradient(self, q: Array) -> Array:
@@ -239,7 +239,7 @@ class ConstrainedModel(ABC):
         return mv(transpose(S) @ self.mass_matrix(q) @ S, np.asarray(nu, dtype=float))
 
     def hamiltonian(self, q: Array, p_t: Array) -> Array:
-        """H̃(q, p̃) = ½ p̃^T M̃^{-1} p̃ + V(q) [...] [J]."""
+        """H̃(q, p̃) = ½ p̃^T M̃^{-1} p̃ + V(q), one per member [J]."""
         S = self.velocity_basis(q)
         M_t = transpose(S) @ self.mass_matrix(q) @ S
         return np.sum(0.5 * p_t * solve(M_t, p_t), axis=-1) + self.potential(q)

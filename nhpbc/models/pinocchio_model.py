@@ -237,7 +237,7 @@ class PinocchioModel(ConstrainedModel):
         return np.triu(M_inv) + np.triu(M_inv, 1).T
 
     def potential(self, q: Array) -> Array:
-        """Gravitational potential energy [...] [J] (a float for one configuration)."""
+        """Gravitational potential energy, one per member [J] (a float for one configuration)."""
         V = self._map(pin.computePotentialEnergy, np.asarray(q, dtype=float))
         return float(V) if V.ndim == 0 else V
 

@@ -25,7 +25,7 @@ class Potential(ABC):
 
     @abstractmethod
     def compute_value(self, q: Array) -> Array:
-        """V(q) [...] [J]."""
+        """V(q), one per member [J]."""
 
     @abstractmethod
     def compute_gradient(self, q: Array) -> Array:

@@ -388,7 +388,7 @@ class RepulsionRows(Potential):
         self.steering = _RowsSteeringView(self)
 
     def compute_value(self, q: Array) -> Array:
-        """U_i of every member [N] [J]."""
+        """U_i of every member, shape [N] (in J)."""
         return self.source.arrays.value[self.rows]  # type: ignore[no-any-return]
 
     def compute_gradient(self, q: Array) -> Array:

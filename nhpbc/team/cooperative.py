@@ -83,7 +83,7 @@ class CoordinateVariable(CooperativeVariable):
             self._Psi[index, column] = 1.0
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """q[indices] [..., ℓ] and a selection matrix [n, ℓ]."""
+        """q[indices] (shape [..., ℓ]) and a selection matrix (shape [n, ℓ])."""
         return q[..., self.indices], self._Psi
 
 
@@ -112,7 +112,7 @@ class FramePositionVariable(CooperativeVariable):
         self._all = self.components.tolist() == [0, 1, 2]
 
     def compute(self, q: Array) -> tuple[Array, Array]:
-        """x(q)[components] [..., ℓ] and J[components]ᵀ [..., n, ℓ]."""
+        """The selected components of x(q) (shape [..., ℓ]) and Ψ (shape [..., n, ℓ])."""
         x, J = self.model.frame_position_jacobian(q, self.frame_id)
         if self._all:
             return x, transpose(J)
