@@ -105,7 +105,7 @@ class PinocchioModel(ConstrainedModel):
         self._pin_models = [model]
         self._pin_datas = [self.data]
         self._kinematics: dict[Any, tuple[Any, Array, Array]] = {}
-        self._views: dict[Any, list[Array]] = {}
+        self._views: dict[Any, tuple[list[int], list[Array] | None]] = {}
         self._live_views = _views_are_live(self.data)
         self._identity = np.eye(self.n)
         self._zeros_basis_jacobian = np.zeros((self.n, self.n, self.n))
@@ -200,15 +200,6 @@ class PinocchioModel(ConstrainedModel):
         size = (self.batch_size,)
         return [np.broadcast_to(a, size + np.shape(a)[-1:]) for a in (q, *rows)]
 
-    def _map_calls(self, function: Callable[..., Any], q: Array, *args: Any) -> list[Any]:
-        """``function(model, data, q, *args)`` of every member of a batch, as a list.
-
-        ``args``: one value for every member, or one per member (frame indices [N]).
-        """
-        if q.shape != self._batch_q_shape:
-            (q,) = self._broadcast_to_members(q)
-        return list(map(function, self._pin_models, self._pin_datas, q, *map(_members, args)))
-
     # -- declared pieces -----------------------------------------------------
 
     def mass_matrix(self, q: npt.NDArray) -> npt.NDArray:
@@ -270,6 +261,8 @@ class PinocchioModel(ConstrainedModel):
     def reduce(self, q: Array, p_t: Array) -> ReducedState:
         """All terms at (q, p) [..., n] with Pinocchio; see the module docstring."""
         q = np.asarray(q, dtype=float)
+        if self.batch_size is not None and q.shape == self._batch_q_shape:
+            return self._reduce_members(q, p_t)
         M = self._mass_matrix(q)
         if q.ndim == 1 and self.batch_size is None:
             # Pinocchio's M⁻¹ (from the articulated-body recursion) is cheaper
@@ -283,6 +276,23 @@ class PinocchioModel(ConstrainedModel):
         return ReducedState(
             q, p_t, identity, M, M, identity, nu, nu, p_t, self._zero_Y, g - mtv(C, nu), g
         )
+
+    def _reduce_members(self, q: Array, p_t: Array) -> ReducedState:
+        """:meth:`reduce` of a batch at q [N, n], written out: the simulator's inner loop.
+
+        The same three calls per member and one stacked solve, without the
+        layers that handle other shapes (they cost 5-10 % of a step of ten arms).
+        """
+        models, datas = self._pin_models, self._pin_datas
+        M = np.array(list(map(pin.crba, models, datas, q)))
+        if not self._crba_full:
+            M = np.triu(M) + np.swapaxes(np.triu(M, 1), -1, -2)
+        nu = np.linalg.solve(M, p_t[..., None])[..., 0]
+        C = np.array(list(map(pin.computeCoriolisMatrix, models, datas, q, nu)))
+        g = np.array(list(map(pin.computeGeneralizedGravity, models, datas, q)))
+        dH_dq = g - np.matmul(nu[:, None, :], C)[:, 0]  # g - Cᵀ ν
+        identity = self._identity
+        return ReducedState(q, p_t, identity, M, M, identity, nu, nu, p_t, self._zero_Y, dH_dq, g)
 
     def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
         """(q̇, ṗ) = (ν, τ - ∂H/∂q): paper eq. ham_imp_constr_eom with S = F = I and Y = 0."""
@@ -340,22 +350,33 @@ class PinocchioModel(ConstrainedModel):
         which Pinocchio updates in place, rather than through a new SE3.
         """
         if self.batch_size is not None:
+            if q.shape != self._batch_q_shape:
+                (q,) = self._broadcast_to_members(q)
+            frames, views = self._frames(frame_id)
+            models, datas = self._pin_models, self._pin_datas
+            J = None
             if jacobian:
-                calls = self._map_calls(pin.computeFrameJacobian, q, frame_id, _WORLD_ALIGNED)
-                J = np.array(calls)[:, :3]
+                calls = map(
+                    pin.computeFrameJacobian, models, datas, q, frames, repeat(_WORLD_ALIGNED)
+                )
+                J = np.array(list(calls))[:, :3]
             else:
-                self._map_calls(pin.framesForwardKinematics, q)
-                J = None
-            return np.array(self._translations(frame_id)), J
+                list(map(pin.framesForwardKinematics, models, datas, q))
+            return np.array(views if views is not None else self._translations(frames)), J
         frame = int(frame_id)
         model, data = self.pin_model, self.data
+        _, views = self._frames(frame)
+
+        def position() -> Array:
+            return views[0] if views is not None else self._translations([frame])[0]
+
         if q.ndim == 1:
+            J = None
             if jacobian:
                 J = pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3]
             else:
                 pin.framesForwardKinematics(model, data, q)
-                J = None
-            return np.array(self._translations(frame)[0]), J
+            return np.array(position()), J
         batch = q.shape[:-1]
         rows = q.reshape(-1, self.n)
         x = np.empty((rows.shape[0], 3))
@@ -365,29 +386,32 @@ class PinocchioModel(ConstrainedModel):
                 J_rows[i] = pin.computeFrameJacobian(model, data, q_i, frame, _WORLD_ALIGNED)[:3]
             else:
                 pin.framesForwardKinematics(model, data, q_i)
-            x[i] = self._translations(frame)[0]
+            x[i] = position()
         if J_rows is None:
             return x.reshape(batch + (3,)), None
         return x.reshape(batch + (3,)), J_rows.reshape(batch + (3, self.n))
 
-    def _translations(self, frame_id: Any) -> list[Array]:
-        """Each member's ``data.oMf[frame].translation``: kept views, or read afresh.
+    def _frames(self, frame_id: Any) -> tuple[list[int], list[Array] | None]:
+        """The members' frame indices, and views of their ``oMf[frame].translation``.
 
-        Pinocchio's bindings hand out views into Data (checked once per
-        model, :func:`_views_are_live`); with a binding that copied, kept
-        views would go stale, so they are then read after every call.
+        Pinocchio's bindings hand out views into Data, which Pinocchio
+        updates in place (checked once per model, :func:`_views_are_live`);
+        reading them costs far less than a new SE3 per call. With a binding
+        that copied, kept views would go stale: None, read afresh instead.
         """
         key = _frame_key(frame_id)
-        views = self._views.get(key)
-        if views is None:
-            frames = _members(frame_id)
-            views = [
-                data.oMf[frame].translation
-                for data, frame in zip(self._pin_datas, frames, strict=False)
-            ]
-            if self._live_views:
-                self._views[key] = views
-        return views
+        kept = self._views.get(key)
+        if kept is None:
+            frames = [int(f) for f in np.broadcast_to(frame_id, (len(self._pin_datas),))]
+            views = self._translations(frames) if self._live_views else None
+            kept = self._views[key] = (frames, views)
+        return kept
+
+    def _translations(self, frames: list[int]) -> list[Array]:
+        """Each member's ``data.oMf[frame].translation``, read now."""
+        return [
+            data.oMf[frame].translation for data, frame in zip(self._pin_datas, frames, strict=True)
+        ]
 
     def neutral(self) -> Array:
         """Pinocchio's neutral configuration."""
@@ -411,14 +435,6 @@ class PinocchioModel(ConstrainedModel):
     def describe(self) -> str:
         """Short description."""
         return f"urdf({self.robot.name}, {self.n} joints, source {self.robot.source})"
-
-
-def _members(arg: Any) -> Any:
-    """``arg`` member by member (one value: the same for every member)."""
-    if isinstance(arg, np.ndarray) and arg.ndim:
-        # Pinocchio's bindings take Python ints as indices.
-        return arg.tolist() if arg.dtype.kind in "iu" else arg
-    return repeat(int(arg) if isinstance(arg, (np.integer, np.ndarray)) else arg)
 
 
 def _frame_key(frame_id: Any) -> Any:
