@@ -126,8 +126,3 @@ def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Arra
         for j, entry in enumerate(row):
             out[..., i, j] = entry
     return out
-
-
-def batch_shape(q: Array) -> tuple[int, ...]:
-    """The leading batch axes of a configuration ``q`` [..., n]."""
-    return q.shape[:-1]  # type: ignore[no-any-return]
