@@ -1,4 +1,4 @@
-"""Batched groups (nhpbc.simulation.batch) against the per-agent path, to round-off.
+"""Batched groups (nhpbc.simulation.groups) against the per-agent path, to round-off.
 
 The per-agent path (each model's reduce/dynamics, each controller's
 compute_input/compute_energy) is the reference: the batched group must give
@@ -176,6 +176,34 @@ def test_batched_run_equals_the_per_agent_run():
                 getattr(b.agents[name], key), getattr(a.agents[name], key), rtol=0, atol=1e-9
             )
     np.testing.assert_allclose(b.team.coupling, a.team.coupling, rtol=1e-12)
+
+
+def test_a_second_run_of_the_same_agents_is_batched_and_equal_to_the_first(monkeypatch):
+    # The avoidance layer keeps what it sensed at the end of a run; the next
+    # run must start from nothing sensed (it once fell back to one group per
+    # agent, 25 times slower, because the probe read the old distances).
+    scenario, _ = _fixture({"avoidance": {"influence_distance": 0.9}}, n=20)
+    options = dataclasses.replace(scenario.options, duration=1.0)
+    built = []
+    original = _Team.build_groups
+
+    def spy(self, batch="auto"):
+        groups = original(self, batch)
+        built.append([type(g) for g in groups])
+        return groups
+
+    monkeypatch.setattr(_Team, "build_groups", spy)
+    runs = [
+        simulate(scenario.agents, options, graph=scenario.graph, avoidance=scenario.avoidance)
+        for _ in range(2)
+    ]
+    assert built[0] == built[1] == [FamilyGroup]
+    assert np.nanmin(runs[0].avoidance.min_distance) < 0.85  # the fields acted
+    for name in runs[0].agents:
+        for key in ("q", "nu", "tau"):
+            np.testing.assert_array_equal(
+                getattr(runs[1].agents[name], key), getattr(runs[0].agents[name], key)
+            )
 
 
 def test_a_member_reads_only_its_neighbours_z():

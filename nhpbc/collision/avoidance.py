@@ -258,6 +258,19 @@ class Avoidance:
         self._repulsions = tuple(values)
         self._reacting = np.array([r is not None for r in self._repulsions], dtype=bool)
 
+    def reset(self) -> None:
+        """Forget what was sensed: no contact, no repulsion, nothing sensed yet.
+
+        Called at the start of every run, so that a run never reads the
+        distances of the end of the previous one.
+        """
+        self.contacts = []
+        self.pair_evaluations = 0
+        self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
+        for repulsion in self._repulsions:
+            if repulsion is not None:
+                repulsion.clear()
+
     # -- sensing ---------------------------------------------------------------
 
     def _influence_bounds(self, speeds: Array) -> Array:

@@ -36,6 +36,8 @@ class Team:
     ) -> None:
         self.agents = list(agents)
         self.avoidance = avoidance
+        if avoidance is not None:
+            avoidance.reset()  # a run starts from nothing sensed, whatever ran before
         self.graph = graph
         # Closest approach per pair seen at true trajectory points: (distance, t).
         self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
