@@ -21,6 +21,7 @@ its traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import sys
@@ -282,6 +283,9 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     else:
         progress, close = _progress(scenario.options.duration, quiet=args.quiet)
         guard = RunGuard(scenario.options.duration, limit, progress)
+        # The team lives until the process ends: keep the collector's full
+        # passes off its objects (about 10 % of a 1000-robot run).
+        gc.freeze()
         try:
             result = simulate(
                 scenario.agents,

@@ -19,6 +19,7 @@ tighter than unary minus)::
 
 from __future__ import annotations
 
+import functools
 import keyword
 import math
 import re
@@ -499,7 +500,16 @@ def parse(text: str, variables: Sequence[str], field: str = "expression") -> Exp
     if len(text) > MAX_LENGTH:
         problem = f"formula is too long ({len(text)} > {MAX_LENGTH} characters)"
         raise ExpressionError(field, text, MAX_LENGTH, problem)
-    return _Parser(text, names, field).parse()
+    try:
+        return _parse_valid(text, names)
+    except ExpressionError:
+        return _Parser(text, names, field).parse()  # the same error, naming the field
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_valid(text: str, names: tuple[str, ...]) -> Expression:
+    """The tree of a formula (trees are immutable: a team of N robots parses it once)."""
+    return _Parser(text, names, "expression").parse()
 
 
 def _stack(flat: list[Value], shape: tuple[int, ...]) -> np.ndarray:

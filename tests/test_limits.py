@@ -68,6 +68,26 @@ def test_a_recursive_alias_and_deep_nesting_are_refused():
         scenario_from_text("name: " + "[" * 80 + "]" * 80 + "\n")
 
 
+@pytest.mark.parametrize("levels", [62, 63, 64, 65])
+@pytest.mark.parametrize("kind", ["list", "mapping", "empty"])
+def test_the_depth_walk_without_aliases_agrees_with_the_full_walk(levels, kind):
+    from nhpbc.io.yaml_errors import UniqueKeyLoader
+
+    inner = {"list": "[1]", "mapping": "{k: 1}", "empty": "[]"}[kind]
+    text = "[" * (levels - 1) + inner + "]" * (levels - 1)
+    verdicts = []
+    for check in (limits.check_yaml_tree, limits.check_yaml_depth):
+        node = UniqueKeyLoader(text).get_single_node()
+        try:
+            check(node, "x.yaml")
+            verdicts.append("ok")
+        except ConfigurationError as error:
+            assert "nested more than 64 levels" in str(error)
+            verdicts.append("deep")
+    assert verdicts[0] == verdicts[1]
+    assert verdicts[0] == ("ok" if levels + (kind != "empty") <= 64 else "deep")
+
+
 def test_the_shipped_anchors_still_work():
     text = (Path(__file__).parents[1] / "scenarios" / "swarm_100_ddr.yaml").read_text()
     assert text.count("*") > 100

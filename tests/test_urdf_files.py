@@ -95,6 +95,34 @@ def test_loads_with_yourdfpy(path):
     assert set(robot.link_map) <= set(robot.scene.graph.nodes)
 
 
+def test_every_digest_that_skips_yourdfpy_is_a_shipped_file_yourdfpy_validates():
+    import hashlib
+
+    from nhpbc.robots.loading import VALIDATED_DIGESTS, _already_validated
+
+    entries = [line.split() for line in VALIDATED_DIGESTS.read_text().splitlines() if line]
+    assert entries
+    for digest, name in entries:
+        path = VALIDATED_DIGESTS.parent / name
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == digest, (
+            f"{name} changed: run 'sha256sum */*.urdf > validated.sha256' in urdf/ "
+            "after checking it with yourdfpy"
+        )
+        assert yourdfpy.URDF.load(str(path), load_meshes=False).validate()
+        assert _already_validated(path)
+
+
+def test_an_edited_copy_of_a_shipped_file_is_validated_again(tmp_path):
+    from nhpbc.robots.loading import _already_validated
+
+    source = next(p for p in URDF_FILES if p.stem == "diff_drive")
+    copy = tmp_path / "diff_drive.urdf"
+    copy.write_bytes(source.read_bytes())
+    assert _already_validated(copy)
+    copy.write_text(source.read_text() + "\n<!-- edited -->\n")
+    assert not _already_validated(copy)
+
+
 @pytest.mark.parametrize("path", URDF_FILES, ids=lambda p: p.stem)
 def test_loads_with_pinocchio_and_keeps_every_shape(path):
     root = _xml(path)

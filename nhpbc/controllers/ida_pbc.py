@@ -31,7 +31,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import null_space
 
 from ..checks import as_matrix, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError, MatchingConditionsFailed
@@ -291,6 +290,8 @@ class IdaPbcController(Controller):
         """
         F_t_T = transpose(state.F_t)
         if F_t_T.ndim == 2:
+            from scipy.linalg import null_space
+
             return null_space(F_t_T).T  # type: ignore[no-any-return]
         _, sigma, V_T = np.linalg.svd(F_t_T, full_matrices=True)
         # scipy.linalg.null_space's rank: singular values above max(σ) ε max(m, r).

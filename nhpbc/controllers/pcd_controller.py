@@ -34,7 +34,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import minimize
 
 from ..checks import as_matrix, as_vector, check_positive, check_positive_definite, check_skew
 from ..exceptions import ConfigurationError
@@ -513,6 +512,8 @@ class PcdController(IdaPbcController):
         def misalignment(r: Array) -> float:
             A_s = model.constraint_matrix_s(r).reshape(model.n_s, model.k)
             return float(np.sum((A_s.T @ g_hat) ** 2) / np.sum(A_s**2))
+
+        from scipy.optimize import minimize  # imported only when an aim is searched for
 
         # The current r is a critical point (abeam): start on both sides of it.
         candidates = []

@@ -172,6 +172,36 @@ def check_yaml_tree(root: Any, source: str) -> None:
             stack.append((child, False))
 
 
+def check_yaml_depth(root: Any, source: str) -> None:
+    """Refuse a composed YAML document nested deeper than the limit.
+
+    For a document without anchors and aliases, where every node appears
+    once and :func:`check_yaml_tree`'s bookkeeping is not needed.
+
+    Raises:
+        ConfigurationError: nested more than :data:`MAX_YAML_DEPTH` levels.
+    """
+    stack: list[tuple[Any, int]] = [(root, 1)]
+    while stack:
+        node, level = stack.pop()
+        value = node.value
+        if not isinstance(value, list) or not value:
+            continue
+        if level >= MAX_YAML_DEPTH:
+            mark = node.start_mark
+            raise ConfigurationError(
+                f"{source}:{mark.line + 1}:{mark.column + 1}",
+                f"the YAML is nested more than {MAX_YAML_DEPTH} levels deep",
+                "flatten it",
+            )
+        for item in value:
+            if isinstance(item, tuple):
+                stack.append((item[0], level + 1))
+                stack.append((item[1], level + 1))
+            else:
+                stack.append((item, level + 1))
+
+
 def check_numbers(data: Any, path: str = "") -> None:
     """Refuse any number of magnitude above :data:`MAX_MAGNITUDE`, naming its field.
 

@@ -61,6 +61,7 @@ from ..team import (
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
 from . import limits
 from .avoidance_builder import build_avoidance
+from .collector import collector_paused
 from .schema import (
     AgentSpec,
     CartPendulumControllerSpec,
@@ -139,7 +140,8 @@ def scenario_from_text(
     the current folder.
     """
     try:
-        data = read_yaml(text, source)  # a SafeLoader with bounded aliases
+        with collector_paused():  # see nhpbc.io.collector
+            data = read_yaml(text, source)  # a SafeLoader with bounded aliases
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -157,11 +159,12 @@ def scenario_from_text(
 def scenario_from_dict(data: dict[str, Any], base_dir: str | Path | None = None) -> Scenario:
     """Validate and build a scenario from a mapping (parsed YAML)."""
     limits.check_numbers(data)
-    try:
-        spec = ScenarioSpec.model_validate(data)
-    except ValidationError as error:
-        raise translate(error) from None
-    return build_scenario(spec, base_dir)
+    with collector_paused():  # see nhpbc.io.collector
+        try:
+            spec = ScenarioSpec.model_validate(data)
+        except ValidationError as error:
+            raise translate(error) from None
+        return build_scenario(spec, base_dir)
 
 
 def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Scenario:

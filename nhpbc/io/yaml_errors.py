@@ -85,14 +85,17 @@ def read_yaml(text: str, source: str = "<string>") -> Any:
         yaml.YAMLError: the text is not valid YAML.
         ConfigurationError: the aliases expand beyond the limits.
     """
-    from .limits import check_yaml_tree
+    from .limits import check_yaml_depth, check_yaml_tree
 
     loader = UniqueKeyLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
             return None
-        check_yaml_tree(node, source)
+        if "&" in text or "*" in text:
+            check_yaml_tree(node, source)  # aliases: bound what they expand to
+        else:
+            check_yaml_depth(node, source)  # no alias: the tree is as large as the text
         return loader.construct_document(node)
     finally:
         loader.dispose()

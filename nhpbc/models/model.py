@@ -32,7 +32,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import null_space
 
 from ..linalg import mtv, mv, solve, solve_columns, transpose
 
@@ -156,6 +155,8 @@ class ConstrainedModel(ABC):
         """
         if self._reference_basis is None:
             A0 = np.asarray(self.constraint_matrix(np.zeros(self.n)), dtype=float)
+            from scipy.linalg import null_space
+
             self._reference_basis = null_space(A0.T) if self.k else np.eye(self.n)
         N0 = self._reference_basis
         if self.k == 0:

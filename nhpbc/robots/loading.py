@@ -130,17 +130,48 @@ def available_example_robots() -> dict[str, Path]:
     return found
 
 
+#: SHA-256 digests of the shipped URDF files that yourdfpy validated
+#: (``urdf/validated.sha256``; ``tests/test_urdf_files.py`` validates every
+#: entry again). Importing yourdfpy takes 0.7 s of CPU (trimesh, scipy,
+#: networkx), more than loading a 1000-robot team; a shipped file that is
+#: byte for byte one of these skips it, an edited or a user's file does not.
+VALIDATED_DIGESTS = Path(__file__).resolve().parents[2] / "urdf" / "validated.sha256"
+
+
+@lru_cache(maxsize=1)
+def _validated_digests() -> frozenset[str]:
+    try:
+        lines = VALIDATED_DIGESTS.read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return frozenset()
+    return frozenset(line.split()[0] for line in lines if line.strip())
+
+
+def _already_validated(path: Path) -> bool:
+    """``path`` holds exactly one of the shipped files yourdfpy validated."""
+    import hashlib
+
+    digests = _validated_digests()
+    if not digests:
+        return False
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return False
+    return digest in digests
+
+
 def _validate_urdf(path: Path, field: str, mesh_roots: Sequence[str] = ()) -> None:
     """Check the XML strictly, then the URDF structure with yourdfpy.
 
     yourdfpy alone recovers from broken XML and only logs, so the XML is
     parsed first without recovery: its error has the line and column. Then
     yourdfpy's own checks (joints naming existing links, a single root, ...)
-    run, and what they log becomes the message.
+    run, and what they log becomes the message (skipped for a shipped file
+    yourdfpy validated, see :data:`VALIDATED_DIGESTS`).
     """
     import logging
 
-    import yourdfpy
     from lxml import etree
 
     fix = "fix the URDF at the place named above"
@@ -162,6 +193,10 @@ def _validate_urdf(path: Path, field: str, mesh_roots: Sequence[str] = ()) -> No
             "keep meshes inside the URDF's folder or a package folder, or allow their folder "
             f"in {MESH_PATH_VARIABLE}",
         )
+    if _already_validated(path):
+        return
+    import yourdfpy
+
     messages: list[str] = []
 
     class _Collect(logging.Handler):

@@ -18,7 +18,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.integrate import solve_ivp
 
 from .groups import AgentGroup
 from .options import Diverged, ProgressCallback, SimulationOptions, log_rate_of
@@ -76,6 +75,8 @@ def run_continuous(
     team: Team, options: SimulationOptions, progress: ProgressCallback | None
 ) -> ContinuousRun:
     """Integrate the team's closed loop from its initial state (module docstring)."""
+    from scipy.integrate import solve_ivp  # sampled runs never import the integrators
+
     grid = log_grid(options, log_rate_of(options, len(team.agents)))
     groups = team.build_groups(options.batch)
     x = team.initial_state()

@@ -138,12 +138,13 @@ class CommunicationGraph:
         """
         self.agents = list(agents)
         self.dim = dim
+        known = set(self.agents)
         seen: set[frozenset[str]] = set()
         checked = []
         for i, edge in enumerate(edges):
             where = f"{field}.edges[{i}]"
             for end in (edge.tail, edge.head):
-                if end not in self.agents:
+                if end not in known:
                     raise NotFound(where, "agent", end, self.agents)
             if edge.tail == edge.head:
                 raise ConfigurationError(where, f"edge from '{edge.tail}' to itself")
@@ -160,13 +161,15 @@ class CommunicationGraph:
         self.leaders = []
         for i, leader in enumerate(leaders):
             where = f"{field}.leaders[{i}]"
-            if leader.agent not in self.agents:
+            if leader.agent not in known:
                 raise NotFound(where, "agent", leader.agent, self.agents)
             gain = check_positive_definite(
                 as_matrix(leader.gain, dim, f"{where}.gain"), f"{where}.gain"
             )
             target = as_vector(leader.target, dim, f"{where}.target")
             self.leaders.append(Leader(leader.agent, gain, target))
+        self._incident: dict[str, list[tuple[str, Array, Array]]] | None = None
+        self._leader_of: dict[str, Leader] = {}
         components = self.components()
         if require_connected and len(components) > 1:
             listed = "; ".join("{" + ", ".join(c) + "}" for c in components)
@@ -201,14 +204,17 @@ class CommunicationGraph:
 
     def local_coupling(self, agent: str) -> LocalCoupling:
         """The local view of ``agent`` (its edges and its leader term)."""
-        terms = []
-        for edge in self.edges:
-            if edge.tail == agent:
-                terms.append((edge.head, edge.weight, edge.offset.copy() * -1.0))
-            elif edge.head == agent:
-                terms.append((edge.tail, edge.weight, edge.offset.copy()))
-        leader = next((ld for ld in self.leaders if ld.agent == agent), None)
-        return LocalCoupling(agent, tuple(terms), leader)
+        if self._incident is None:
+            # Every agent's edges in one pass (not one pass per agent).
+            self._incident = {name: [] for name in self.agents}
+            for edge in self.edges:
+                self._incident[edge.tail].append((edge.head, edge.weight, -edge.offset))
+                self._incident[edge.head].append((edge.tail, edge.weight, edge.offset.copy()))
+            self._leader_of = {}
+            for ld in self.leaders:
+                self._leader_of.setdefault(ld.agent, ld)
+        terms = tuple((other, w, r.copy()) for other, w, r in self._incident[agent])
+        return LocalCoupling(agent, terms, self._leader_of.get(agent))
 
     def potential(self, z: Mapping[str, Array]) -> float:
         """V_c of the module docstring."""
