@@ -16,7 +16,7 @@ mode changes. The simulator treats every controller the same way:
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +24,12 @@ import numpy.typing as npt
 from ..models.model import ConstrainedModel, ReducedState
 
 Array = npt.NDArray[np.float64]
+
+#: The discrete state of a law over a batch: None for a smooth law, an integer
+#: array [...] (the wheeled team law's branch), or a NamedTuple of arrays with
+#: the batch axes in front (:class:`~nhpbc.controllers.PcdMode`,
+#: :class:`~nhpbc.controllers.pbsc_controller.PbscMode`).
+Mode: TypeAlias = "tuple[npt.NDArray[np.generic], ...] | npt.NDArray[np.int64] | None"
 
 
 class GoalError(NamedTuple):
@@ -52,7 +58,7 @@ class Controller(ABC):
     model: ConstrainedModel
     guard_names: tuple[str, ...] = ()
 
-    def initial_mode(self, t: float, state: ReducedState) -> Any:
+    def initial_mode(self, t: float, state: ReducedState) -> Mode:
         """Mode at the start of a run."""
         return None
 
