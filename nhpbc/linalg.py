@@ -93,22 +93,37 @@ def solve_columns(A: Array, B: Array) -> Array:
     return transpose(solve(A[..., None, :, :], transpose(B)))
 
 
+def _batch_shape(entries: list[Array | float]) -> tuple[int, ...]:
+    """The broadcast shape of the array entries (usually one shape, found without broadcasting)."""
+    shapes = {entry.shape for entry in entries if type(entry) is np.ndarray}
+    if len(shapes) == 1:
+        return shapes.pop()
+    others = (np.shape(e) for e in entries if type(e) is not np.ndarray)
+    return np.broadcast_shapes(*shapes, *others)
+
+
+def _filled(entries: list[Array | float], batch: tuple[int, ...]) -> Array:
+    """[..., len(entries)]: the entries along a last axis (zero entries are not written)."""
+    out = np.zeros(batch + (len(entries),))
+    for i, entry in enumerate(entries):  # one assignment per entry: no temporary stacks
+        if type(entry) is np.ndarray or entry != 0.0:
+            out[..., i] = entry
+    return out
+
+
 def vector(*entries: Array | float, batched: bool | None = None) -> Array:
     """The vector [..., d] of ``entries`` (scalars, or arrays over the batch axes).
 
     One agent's entries are scalars: one ``np.array`` call, much cheaper than
-    stacking; a batch's entries are stacked along a new last axis.
-    ``batched`` says which (None: look at the entries).
+    stacking; a batch's entries are written into one array along a new last
+    axis. ``batched`` says which (None: look at the entries).
     """
     if batched is None:
         batched = any(isinstance(entry, np.ndarray) and entry.ndim for entry in entries)
     if not batched:
         return np.array(entries, dtype=float)
-    batch = np.broadcast_shapes(*(np.shape(entry) for entry in entries))
-    out = np.empty(batch + (len(entries),))
-    for i, entry in enumerate(entries):  # one assignment per entry: no temporary stacks
-        out[..., i] = entry
-    return out
+    flat = list(entries)
+    return _filled(flat, _batch_shape(flat))
 
 
 def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Array:
@@ -120,9 +135,6 @@ def matrix(rows: list[list[Array | float]], batched: bool | None = None) -> Arra
         batched = any(isinstance(e, np.ndarray) and e.ndim for row in rows for e in row)
     if not batched:
         return np.array(rows, dtype=float)
-    batch = np.broadcast_shapes(*(np.shape(entry) for row in rows for entry in row))
-    out = np.empty(batch + (len(rows), len(rows[0])))
-    for i, row in enumerate(rows):
-        for j, entry in enumerate(row):
-            out[..., i, j] = entry
-    return out
+    flat = [entry for row in rows for entry in row]
+    batch = _batch_shape(flat)
+    return _filled(flat, batch).reshape(batch + (len(rows), len(rows[0])))
