@@ -103,25 +103,53 @@ def rolling_reduce(
     v = (inertia * p0 + me * p1) / det
     w = (me * p0 + mass * p1) / det
     m13, m23 = -(md * s + me * c), md * c - me * s
-    zero = np.zeros(q.shape)
+    M_t, F_t_, zero = _constants(mass, me, inertia, F_t, q.shape)
     return ReducedState(
         q=q,
         p_t=p_t,
         S=matrix([[c, 0.0], [s, 0.0], [0.0, 1.0]], on),
         M=matrix([[mass, 0.0, m13], [0.0, mass, m23], [m13, m23, inertia]], on),
-        M_t=_over(matrix([[mass, -me], [-me, inertia]]), batch),
-        F_t=_over(matrix(F_t), batch),
+        M_t=M_t,
+        F_t=F_t_,
         nu=vector(v, w, batched=on),
         qdot=vector(c * v, s * v, w, batched=on),
         p=vector(v * mass * c + w * m13, v * mass * s + w * m23, -v * me + w * inertia, batched=on),
         Y=matrix([[0.0, md * w], [-md * w, 0.0]], on),
         dH_dq=zero,
-        dV_dq=zero.copy(),
+        dV_dq=zero,
     )
 
 
-def _over(constant: Array, batch: tuple[int, ...]) -> Array:
-    """A per-member constant [..., a, b] given the batch axes (a read-only view)."""
-    if not batch or constant.shape[:-2] == batch:
-        return constant
-    return np.broadcast_to(constant, batch + constant.shape[-2:])
+#: M̃, F̃ and the zero ∂H̃/∂q of a batch whose members share their parameters,
+#: by (parameters, shape of q): built once, handed out read-only.
+_CONSTANTS: dict[tuple[object, ...], tuple[Array, Array, Array]] = {}
+
+
+def _constants(
+    mass: Array | float,
+    me: Array | float,
+    inertia: Array | float,
+    F_t: list[list[Array | float]],
+    shape: tuple[int, ...],
+) -> tuple[Array, Array, Array]:
+    """(M̃ [..., 2, 2], F̃ [..., 2, m], 0 [..., 3]) over the batch axes of ``shape``."""
+    batch = shape[:-1]
+    flat = (mass, me, inertia, *(e for row in F_t for e in row))
+    shared = all(type(e) is not np.ndarray or e.ndim == 0 for e in flat)
+    key = (*(float(e) for e in flat), len(F_t), shape) if shared else None
+    if key is not None and key in _CONSTANTS:
+        return _CONSTANTS[key]
+    M_t = matrix([[mass, -me], [-me, inertia]])
+    F_t_ = matrix(F_t)
+    if batch and M_t.shape[:-2] != batch:
+        M_t = np.broadcast_to(M_t, batch + M_t.shape[-2:])
+    if batch and F_t_.shape[:-2] != batch:
+        F_t_ = np.broadcast_to(F_t_, batch + F_t_.shape[-2:])
+    zero = np.zeros(shape)
+    for array in (M_t, F_t_, zero):
+        array.flags.writeable = False
+    if key is not None:
+        if len(_CONSTANTS) > 64:
+            _CONSTANTS.clear()
+        _CONSTANTS[key] = (M_t, F_t_, zero)
+    return M_t, F_t_, zero
