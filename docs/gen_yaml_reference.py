@@ -92,6 +92,7 @@ EXPLAINED_IN = {
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
+    "NetworkSpec": "network-messages-between-agents",
 }
 
 

@@ -549,6 +549,22 @@ class AvoidanceSpec(_Strict):
     )
 
 
+class NetworkSpec(_Strict):
+    """What the agents' messages go through; here only when a neighbour counts as silent.
+
+    Kept small on purpose: the simulated network (delays, loss, failures)
+    extends this section; ``nhpbc launch`` reads ``timeout``.
+    """
+
+    timeout: float = Field(
+        1.0,
+        gt=0,
+        le=limits.MAX_DURATION,
+        description="seconds without a new message after which a neighbour is silent and "
+        "its edges are dropped (wall clock in nhpbc launch)",
+    )
+
+
 class ScenarioSpec(_Strict):
     """A scenario file."""
 
@@ -574,6 +590,9 @@ class ScenarioSpec(_Strict):
     graph: GraphSpec | None = Field(None, description="communication graph of a team")
     avoidance: AvoidanceSpec | None = Field(
         None, description="inter-agent collision avoidance (APF on FCL distances)"
+    )
+    network: NetworkSpec | None = Field(
+        None, description="the agents' messages: silence timeout (nhpbc launch)"
     )
 
     @field_validator("name")

@@ -55,16 +55,7 @@ class Recorder:
         graph = team.graph
         self.edges = None
         if graph is not None:
-            index = team.index
-            self.edges = (
-                np.array([index[e.tail] for e in graph.edges], dtype=np.int64),
-                np.array([index[e.head] for e in graph.edges], dtype=np.int64),
-                np.array([e.weight for e in graph.edges]).reshape(-1, dim, dim),
-                np.array([e.offset for e in graph.edges]).reshape(-1, dim),
-                np.array([index[ld.agent] for ld in graph.leaders], dtype=np.int64),
-                np.array([ld.gain for ld in graph.leaders]).reshape(-1, dim, dim),
-                np.array([ld.target for ld in graph.leaders]).reshape(-1, dim),
-            )
+            self.edges = edge_arrays(graph, team.index, dim)
             self.coupling = np.full(rows, np.nan)
             self.edge_errors = np.empty((rows, len(graph.edges)))
         self.min_distance = np.full(rows, np.inf)
@@ -109,14 +100,7 @@ class Recorder:
                 assert z is not None
                 block["z"][row] = z[group.members]
         if self.edges is not None and z is not None:
-            tails, heads, W, offsets, leaders, gains, targets = self.edges
-            e = z[heads] - z[tails] - offsets
-            value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
-            if leaders.size:
-                el = z[leaders] - targets
-                value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
-            self.coupling[row] = value
-            self.edge_errors[row] = np.linalg.norm(e, axis=1)
+            self.coupling[row], self.edge_errors[row] = coupling_of(self.edges, z)
         avoidance = self.team.avoidance
         if avoidance is not None:
             for c in avoidance.contacts:
@@ -155,7 +139,8 @@ class Recorder:
                     block["matching"][:rows, j],
                     None if block["z"] is None else block["z"][:rows, j],
                 )
-        logs = {agent.name: logs[agent.name] for agent in team.agents}  # team order
+        # Team order; a distributed run's process logs only the agents it steps.
+        logs = {agent.name: logs[agent.name] for agent in team.agents if agent.name in logs}
         team_entry = None
         graph = team.graph
         if graph is not None:
@@ -178,6 +163,30 @@ class Recorder:
             team=team_entry,
             avoidance=avoidance_entry,
         )
+
+
+def edge_arrays(graph: Any, index: dict[str, int], dim: int) -> tuple[Any, ...]:
+    """The graph's edges and leaders as arrays over team indices, for :func:`coupling_of`."""
+    return (
+        np.array([index[e.tail] for e in graph.edges], dtype=np.int64),
+        np.array([index[e.head] for e in graph.edges], dtype=np.int64),
+        np.array([e.weight for e in graph.edges]).reshape(-1, dim, dim),
+        np.array([e.offset for e in graph.edges]).reshape(-1, dim),
+        np.array([index[ld.agent] for ld in graph.leaders], dtype=np.int64),
+        np.array([ld.gain for ld in graph.leaders]).reshape(-1, dim, dim),
+        np.array([ld.target for ld in graph.leaders]).reshape(-1, dim),
+    )
+
+
+def coupling_of(edges: tuple[Any, ...], z: Array) -> tuple[float, Array]:
+    """(V_c, edge errors [E]) at the team's z [N, ℓ], from :func:`edge_arrays`."""
+    tails, heads, W, offsets, leaders, gains, targets = edges
+    e = z[heads] - z[tails] - offsets
+    value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    if leaders.size:
+        el = z[leaders] - targets
+        value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
+    return value, np.linalg.norm(e, axis=1)
 
 
 def team_log(

@@ -10,7 +10,7 @@ continuous and sampled runs evaluate the closed loop through these groups.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -79,19 +79,26 @@ class Team:
 
     # -- groups -------------------------------------------------
 
-    def build_groups(self, batch: str = "auto") -> list[AgentGroup]:
+    def build_groups(
+        self, batch: str = "auto", only: Collection[int] | None = None
+    ) -> list[AgentGroup]:
         """The agents in groups: batched where allowed (``batch``), else one per agent.
 
         Agents whose model and law are written over a batch axis
         (:mod:`nhpbc.batching`) are grouped by (model class, law class,
         signature) into :class:`~nhpbc.simulation.groups.FamilyGroup`; the
         others are evaluated one by one. Groups are ordered by their first
-        member; every agent is in exactly one.
+        member; every agent is in exactly one. ``only`` (team indices) keeps
+        the groups to those agents: one process of a distributed run
+        (:mod:`nhpbc.distributed`) steps its own agents, the others' rows of
+        the team state are left alone.
         """
         offsets = [sq.start for sq, _ in self.slices]
         kinds: dict[tuple[Any, ...], list[int]] = {}
         if batch != "never":
             for i, agent in enumerate(self.agents):
+                if only is not None and i not in only:
+                    continue
                 key = _family_class_key(agent, i in self.cooperative)
                 if key is None:
                     continue
@@ -137,7 +144,7 @@ class Team:
         for i, agent in enumerate(self.agents):
             if i in grouped:
                 groups.append(grouped[i])
-            elif i not in placed:
+            elif i not in placed and (only is None or i in only):
                 groups.append(PerAgentGroup(agent, i, offsets[i], self.index))
         self.batched = batched
         return groups
@@ -170,12 +177,19 @@ class Team:
         return z
 
     def sense_groups(
-        self, groups: list[AgentGroup], states: list[Any], t: float | None, margin: float
+        self,
+        groups: list[AgentGroup],
+        states: list[Any],
+        t: float | None,
+        margin: float,
+        remote: Mapping[int, tuple[Array, Array]] | None = None,
     ) -> None:
         """Sense distances at the groups' states (with ``t``: a point of the trajectory).
 
         ``margin`` senses that much beyond the fields' reach (for the logs; the
-        repulsion is the same).
+        repulsion is the same). ``remote`` gives (q, q̇) of agents that no
+        group here steps, by team index (a distributed run: the poses its
+        neighbours sent).
         """
         if self.avoidance is None:
             return
@@ -189,6 +203,9 @@ class Team:
             qdot, _ = group.velocities(state)
             q_rows[group.members, : group.n] = group.positions(state)
             qdot_rows[group.members, : group.n] = qdot
+        for i, (q, qdot) in (remote or {}).items():
+            q_rows[i, : sizes[i]] = q
+            qdot_rows[i, : sizes[i]] = qdot
         self.avoidance.update(
             AgentRows(q_rows, sizes), AgentRows(qdot_rows, sizes), margin, skip=self.batched
         )
@@ -223,7 +240,8 @@ class Team:
     def derivative(self, groups: list[AgentGroup], states: list[Any], taus: list[Array]) -> Array:
         """Team ẋ from the groups' states under the held inputs."""
         self.evaluations += 1
-        dx = np.empty(self.size)
+        # Zeros: rows of agents that no group steps (another process's) stay put.
+        dx = np.zeros(self.size)
         for group, state, tau in zip(groups, states, taus, strict=True):
             qdot, p_t_dot = group.dynamics(state, tau)
             group.write(dx, qdot, p_t_dot)
