@@ -1,4 +1,7 @@
-"""Command line: ``nhpbc run``, ``nhpbc view``, ``nhpbc validate``, ``nhpbc plot``.
+"""Command line: ``nhpbc run``, ``view``, ``validate``, ``plot``, ``launch``, ``agent``.
+
+``launch`` and ``agent`` run a scenario's agents as separate processes over
+zenoh (:mod:`nhpbc.distributed`, docs/distributed.md).
 
 Exit codes: 0 every agent with a goal converged; 1 the run finished but an
 agent stalled, did not finish or diverged, or it reached its wall-clock
@@ -44,6 +47,18 @@ _EPILOG_RUN = """example:
 _EPILOG_VIEW = """example:
   nhpbc view scenarios/paper_heterogeneous.yaml --port 7000
   then open http://127.0.0.1:7000/static/ in a browser; Ctrl-C stops the server.
+"""
+
+
+_EPILOG_LAUNCH = """example:
+  nhpbc launch scenarios/ddr_formation.yaml -o out/ddr --mode lockstep
+  nhpbc launch scenarios/ddr_formation.yaml --mode realtime --workers 2 --pid-file pids.json
+The scenario needs a control_rate. See docs/distributed.md for the wire format.
+"""
+
+_EPILOG_AGENT = """example (two terminals):
+  nhpbc launch team.yaml --external F --ports 7447
+  nhpbc agent team.yaml --name F --connect tcp/127.0.0.1:7447 --connect tcp/127.0.0.1:7448
 """
 
 
@@ -129,6 +144,81 @@ def _parser() -> argparse.ArgumentParser:
     robots.add_argument("--details", action="store_true", help="also list joints and frames")
     robots.add_argument("--json", action="store_true", help="print the list as JSON")
 
+    launch = commands.add_parser(
+        "launch",
+        help="run a scenario as separate agent processes over zenoh (lockstep or real time)",
+        epilog=_EPILOG_LAUNCH,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    launch.add_argument("scenario", type=Path, help="scenario YAML file (needs control_rate)")
+    launch.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>)")
+    launch.add_argument(
+        "--workers", type=int, metavar="K", help="host the agents in K processes (default: one each)"
+    )
+    launch.add_argument(
+        "--mode",
+        default="lockstep",
+        choices=("lockstep", "realtime"),
+        help="lockstep: simulated time, equal to 'nhpbc run'; realtime: wall-clock pacing",
+    )
+    launch.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        help="join a zenoh router (tcp/HOST:PORT) instead of peers on 127.0.0.1",
+    )
+    launch.add_argument(
+        "--pid-file", type=Path, metavar="PATH", help="write {agent: pid} as JSON once all are up"
+    )
+    launch.add_argument(
+        "--ports",
+        type=int,
+        metavar="FIRST",
+        help="listen on 127.0.0.1 ports FIRST, FIRST+1, ... (default: free ports)",
+    )
+    launch.add_argument(
+        "--external",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="agent hosted elsewhere (another computer, your own program): not started, "
+        "waited for (repeatable)",
+    )
+    launch.add_argument("--quiet", action="store_true", help="no report")
+    launch.add_argument("--json", action="store_true", help="print the summary as JSON")
+    launch.add_argument("--no-figures", action="store_true", help="skip the figures")
+    launch.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    launch.add_argument("--no-scene", action="store_true", help="skip scene.html")
+    launch.add_argument("--fps", type=float, default=None, help="frame rate of scene.html")
+
+    agent = commands.add_parser(
+        "agent",
+        help="run one agent (or several) of a scenario in this process, over zenoh",
+        epilog=_EPILOG_AGENT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    agent.add_argument("scenario", type=Path, help="scenario YAML file (the same on every host)")
+    agent.add_argument("--name", required=True, help="the agent to host (NAME or NAME,NAME,...)")
+    agent.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="zenoh endpoint to connect to: the other agents or a router (repeatable)",
+    )
+    agent.add_argument(
+        "--listen", action="append", metavar="ENDPOINT", help="zenoh endpoint to listen on"
+    )
+    agent.add_argument("--client", action="store_true", help="be a client of a zenoh router")
+    agent.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    agent.add_argument(
+        "--start-at",
+        type=float,
+        metavar="EPOCH",
+        help="realtime: wall-clock time (Unix seconds) of the first sample (default: now)",
+    )
+    agent.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>-<agent>)")
+    agent.add_argument("--quiet", action="store_true", help="no report")
+    agent.add_argument("--lifeline", action="store_true", help=argparse.SUPPRESS)
+
     plot = commands.add_parser(
         "plot",
         help="redraw the figures of a saved run",
@@ -192,6 +282,12 @@ def _main(args: argparse.Namespace) -> int:
             return _robots(args)
         if args.command == "view":
             return _view(args)
+        if args.command == "launch":
+            return _launch(args)
+        if args.command == "agent":
+            from .distributed.process import agent_command
+
+            return agent_command(args)
         return _plot(args)
     except (SaveError, WallClockExceeded) as error:
         # The run was simulated (or started) but has no saved result: a failed run.
@@ -213,6 +309,8 @@ def _main(args: argparse.Namespace) -> int:
 def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
     meta = {}
     for agent in scenario.agents:
+        if agent.name not in summary["agents"]:
+            continue  # a launch's agent that left no log
         goal_s = getattr(agent.controller, "goal_s", None)
         if goal_s is None:
             goal_s = getattr(agent.controller, "goal_position", None)
@@ -228,6 +326,8 @@ def _figure_meta(scenario: Any, summary: dict[str, Any]) -> dict[str, dict[str, 
     avoidance = getattr(scenario, "avoidance", None)
     if avoidance is not None:
         for i, agent in enumerate(scenario.agents):
+            if agent.name not in meta:
+                continue
             # Influence circle about the base (wheeled) or None (arms: not a disc).
             geometry = avoidance.geometries[i]
             radius = getattr(geometry, "radius", None)
@@ -248,15 +348,15 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     # zmq) becomes an ImportError; held here, it is raised once they are loaded.
     with deferred_signals("its modules are loaded"):
         from .io.limits import start_state_problem
-        from .io.results import trajectory_arrays, write_run
+        from .io.results import write_run  # noqa: F401  (loaded now, used by _finish)
         from .io.run_guard import RunGuard
         from .io.scenario import load_scenario
         from .io.start_result import is_empty, start_only_result
         from .simulation import simulate
-        from .simulation.analysis import Tolerances, summarize
+        from .simulation.analysis import summarize  # noqa: F401  (loaded now, used by _finish)
 
         if not args.no_figures:  # matplotlib only when figures are drawn
-            from .viz.figures import draw_figures
+            from .viz.figures import draw_figures  # noqa: F401  (loaded now, used by _finish)
         if not args.no_scene:
             try:
                 from .viz import scene  # noqa: F401  (loaded now, used by _record_scene)
@@ -301,9 +401,33 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
                 result.wall_time,
                 result.rhs_evaluations,
             )
+    return _finish(args, scenario, result, output, fps, scene_sink=scene_sink)
+
+
+def _finish(
+    args: argparse.Namespace,
+    scenario: Any,
+    result: Any,
+    output: Path,
+    fps: float | None,
+    agents: list[Any] | None = None,
+    extra: dict[str, Any] | None = None,
+    scene_sink: Any = None,
+) -> int:
+    """Summarise ``result`` and write the run (``nhpbc run`` and ``nhpbc launch``).
+
+    ``agents`` are the agents that have logs (default: all); ``extra`` is
+    merged into the summary last (a launch's failed agents and network).
+    """
+    from .io.results import trajectory_arrays, write_run
+    from .simulation.analysis import Tolerances, summarize
+
+    if not args.no_figures:
+        from .viz.figures import draw_figures
+    agents = list(scenario.agents) if agents is None else agents
     tol = scenario.tolerances
     summary = summarize(
-        scenario.agents,
+        agents,
         result,
         scenario.options.duration,
         Tolerances(
@@ -317,8 +441,14 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     summary = {"scenario": scenario.name, "source": str(args.scenario), **summary}
     meta = _figure_meta(scenario, summary)
     summary["figure_meta"] = meta
+    if extra:
+        for key, value in extra.items():
+            if isinstance(value, dict) and isinstance(summary.get(key), dict):
+                summary[key] = {**summary[key], **value}
+            else:
+                summary[key] = value
     arrays = trajectory_arrays(result)
-    for agent in scenario.agents:
+    for agent in agents:
         points = [agent.controller.compute_task_point(q) for q in result.agents[agent.name].q]
         if points and points[0] is not None:
             arrays[f"{agent.name}/position"] = np.array(points)
@@ -327,7 +457,9 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
         return draw_figures(arrays, meta, folder, fmt=args.format)
 
     files = {}
-    if not args.no_scene:
+    if not args.no_scene and len(agents) < len(scenario.agents):
+        print("nhpbc: warning: scene.html not written: some agents have no log", file=sys.stderr)
+    elif not args.no_scene:
         recording = _record_scene(scenario, arrays, meta, fps)
         if recording is not None:
             files["scene.html"] = recording.static_html(title=f"nhpbc: {scenario.name}")
@@ -343,6 +475,75 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     return int(summary["exit_code"])
 
 
+def _launch(args: argparse.Namespace) -> int:
+    """``nhpbc launch``: agent processes over zenoh, then one result as ``nhpbc run`` writes it."""
+    from .io.output_dir import check_output
+    from .signals import deferred_signals
+
+    with deferred_signals("its modules are loaded"):
+        from .distributed.agent_loop import check_distributable, network_timeout
+        from .distributed.launch import launch
+        from .distributed.merge import merge_parts, network_statistics
+        from .io.scenario import load_scenario
+
+        if not args.no_figures:
+            from .viz.figures import draw_figures  # noqa: F401  (loaded now, used by _finish)
+
+    scenario = load_scenario(args.scenario)
+    check_distributable(scenario)
+    output = args.output or Path("out") / scenario.name
+    check_output(output)
+    fps = None if args.no_scene else _scene_rate(args.fps, scenario, quiet=args.quiet)
+    run = launch(
+        args.scenario,
+        scenario,
+        mode=args.mode,
+        workers=args.workers,
+        connect=args.connect,
+        pid_file=args.pid_file,
+        ports=args.ports,
+        external=tuple(args.external),
+        quiet=args.quiet,
+    )
+    parts = [w.part for w in run.workers if w.part is not None]
+    dead = {name: w.outcome for w in run.workers if w.part is None for name in w.agents}
+    if not parts:
+        outcomes = "; ".join(f"{', '.join(w.agents)}: {w.outcome}" for w in run.workers)
+        print(f"nhpbc: error: no agent process finished ({outcomes})", file=sys.stderr)
+        return EXIT_FAILED
+    result = merge_parts(scenario, parts)  # wall time: the slowest process's loop
+    failed: dict[str, Any] = {}
+    for name in [*dead, *args.external]:
+        noticed = [p.dropped[name] for p in parts if name in p.dropped]
+        failed[name] = {
+            "status": "failed" if name in dead else "external",
+            "failed_at": min((d["failed_at"] for d in noticed), default=None),
+            "last_heard": max((d["last_heard"] or 0.0 for d in noticed), default=None),
+            "process": dead.get(name, "hosted elsewhere"),
+        }
+        if name not in dead and not noticed:
+            del failed[name]["failed_at"], failed[name]["last_heard"]
+    hosted = [agent for agent in scenario.agents if agent.name in result.agents]
+    extra: dict[str, Any] = {
+        "agents": failed,
+        "distributed": {
+            "mode": args.mode,
+            "processes": len(run.workers),
+            "transport": f"zenoh client of {args.connect}" if args.connect else "zenoh peers",
+            "endpoints": [] if args.connect else run.endpoints,
+            "timeout_s": network_timeout(scenario),
+            "launch_wall_time_s": run.wall_time,
+            "dropped": sorted({n for p in parts for n in p.dropped}),
+        },
+    }
+    if args.mode == "realtime":
+        extra["network"] = network_statistics(parts)
+    if dead:
+        extra["status"] = "failed"
+        extra["exit_code"] = EXIT_FAILED
+    return _finish(args, scenario, result, output, fps, agents=hosted, extra=extra)
+
+
 def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None:
     print(
         f"{summary['scenario']}: {summary['simulated_time']:.3g} s simulated in "
@@ -353,6 +554,11 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
         print(f"  integration stopped: {summary['failure']}")
     for name, entry in summary["agents"].items():
         line = f"  {name:<16} {entry['status']:<11}"
+        if entry["status"] in ("failed", "external"):
+            when = entry.get("failed_at")
+            dropped = "" if when is None else f", dropped by its neighbours at {when:.3g} s"
+            print(f"{line} {entry['process']}{dropped}")
+            continue
         if entry["position_error"] is not None:
             line += f" position error {entry['position_error']:.3g} m"
         if entry["orientation_error"] is not None:

@@ -1,0 +1,100 @@
+"""``nhpbc agent``: one process hosting one or more agents of a scenario.
+
+Started by hand (a robot's own computer) or by ``nhpbc launch``. It opens
+its zenoh session, runs :func:`~nhpbc.distributed.agent_loop.run_agents`
+and writes its part into its output folder (the output folder contract of
+:mod:`nhpbc.io.output_dir`): ``part.pkl`` (the logs, read back by the
+launcher; a pickle, so read only parts you wrote) and ``agent.json`` (what
+it saw: neighbours dropped, deadline misses, latencies).
+
+Under a launcher (``--lifeline``) it prints ``READY`` on stdout once its
+session is open, waits for a line ``START <wall-clock time>`` on stdin, and
+stops (exit 130) when its stdin closes, so that it never outlives the
+launcher.
+"""
+
+from __future__ import annotations
+
+import _thread
+import json
+import pickle
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from ..exceptions import ConfigurationError
+
+
+def _watch_stdin() -> None:
+    """Interrupt the main thread when the launcher's end of stdin closes."""
+    sys.stdin.read()
+    _thread.interrupt_main()
+
+
+def _await_start() -> float | None:
+    line = sys.stdin.readline()
+    if not line:  # the launcher went away before the start
+        raise KeyboardInterrupt()
+    words = line.split()
+    return float(words[1]) if len(words) > 1 and words[1] != "now" else None
+
+
+def read_part(folder: Path) -> Any:
+    """The :class:`~nhpbc.distributed.agent_loop.Part` written by ``nhpbc agent`` into ``folder``."""
+    with open(folder / "part.pkl", "rb") as stream:
+        return pickle.load(stream)
+
+
+def agent_command(args: Any) -> int:
+    """Body of ``nhpbc agent`` (exit 0 once its part is written)."""
+    from ..io.output_dir import check_output, staged_output
+    from ..io.scenario import load_scenario
+    from .agent_loop import check_distributable, run_agents
+    from .merge import network_statistics
+    from .zenoh_ import ZenohLink
+
+    scenario = load_scenario(args.scenario)
+    check_distributable(scenario)
+    names = [name for name in args.name.split(",") if name]
+    known = [agent.name for agent in scenario.agents]
+    for name in names:
+        if name not in known:
+            raise ConfigurationError(
+                "--name", f"no agent {name!r} in {args.scenario}; agents: {', '.join(known)}"
+            )
+    if not names:
+        raise ConfigurationError("--name", "name at least one agent of the scenario")
+    output = args.output or Path("out") / f"{scenario.name}-{names[0]}"
+    check_output(output)
+    link = ZenohLink(scenario.name, args.listen or [], args.connect or [], client=args.client)
+    try:
+        start = args.start_at
+        if args.lifeline:
+            print("READY", flush=True)
+            start = _await_start()
+            threading.Thread(target=_watch_stdin, daemon=True).start()
+        part = run_agents(scenario, names, link, mode=args.mode, start=start)
+    finally:
+        link.close()
+    report = {
+        "scenario": scenario.name,
+        "agents": part.names,
+        "mode": part.mode,
+        "samples": part.steps,
+        "dropped": part.dropped,
+        "failure": part.result.failure,
+        "network": network_statistics([part]),
+        "wall_time_s": part.result.wall_time,
+    }
+    with staged_output(output) as staging:
+        with open(staging / "part.pkl", "wb") as stream:
+            pickle.dump(part, stream, protocol=pickle.HIGHEST_PROTOCOL)
+        (staging / "agent.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    if not args.quiet:
+        dropped = ", ".join(f"{n} at {d['failed_at']:.3g} s" for n, d in part.dropped.items())
+        print(
+            f"{', '.join(part.names)}: {part.steps} samples in {part.result.wall_time:.3g} s "
+            f"({part.mode}){'; dropped ' + dropped if dropped else ''}; results in {output}/"
+        )
+    return 0
