@@ -516,7 +516,8 @@ def _launch(args: argparse.Namespace) -> int:
     for name in [*dead, *args.external]:
         noticed = [p.dropped[name] for p in parts if name in p.dropped]
         failed[name] = {
-            "status": "failed" if name in dead else "external",
+            # An external agent is failed once its neighbours dropped it.
+            "status": "failed" if name in dead or noticed else "external",
             "failed_at": min((d["failed_at"] for d in noticed), default=None),
             "last_heard": max((d["last_heard"] or 0.0 for d in noticed), default=None),
             "process": dead.get(name, "hosted elsewhere"),
@@ -538,7 +539,7 @@ def _launch(args: argparse.Namespace) -> int:
     }
     if args.mode == "realtime":
         extra["network"] = network_statistics(parts)
-    if dead:
+    if any(entry["status"] == "failed" for entry in failed.values()):
         extra["status"] = "failed"
         extra["exit_code"] = EXIT_FAILED
     return _finish(args, scenario, result, output, fps, agents=hosted, extra=extra)

@@ -1,0 +1,305 @@
+"""``nhpbc launch`` and ``nhpbc agent``: agents as processes over zenoh, on loopback.
+
+Every test bounds its time (subprocess timeouts) and checks, by PID, that
+every process it caused to start has ended.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nhpbc.cli import main
+
+pytest.importorskip("zenoh")
+
+ROOT = Path(__file__).resolve().parents[1]
+CLIENT = ROOT / "docs" / "examples" / "join_agent.py"
+
+
+def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> Path:
+    """A shipped scenario, sampled at 100 Hz, shortened, with absolute URDF paths."""
+    text = (ROOT / "scenarios" / f"{name}.yaml").read_text(encoding="utf-8")
+    text = re.sub(
+        r"^duration: .*$",
+        f"duration: {duration}\ncontrol_rate: 100{extra}",
+        text,
+        count=1,
+        flags=re.MULTILINE,
+    )
+    text = text.replace("../urdf/", f"{ROOT}/urdf/")
+    path = folder / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def environment() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def launcher(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "nhpbc.cli", "launch", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=environment(),
+    )
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is gone for our purpose
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """PIDs whose command line contains ``text`` (the scenario path of a test)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            try:
+                command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if text in command and alive(int(entry.name)):
+                found.append(int(entry.name))
+    return found
+
+
+def wait_for_file(path: Path, process: subprocess.Popen[str], seconds: float = 60.0) -> dict:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if path.is_file():
+            return json.loads(path.read_text(encoding="utf-8"))
+        assert process.poll() is None, process.communicate()
+        time.sleep(0.05)
+    raise AssertionError(f"{path} did not appear within {seconds} s")
+
+
+def two_free_ports() -> int:
+    """A port P with P and P + 1 free on 127.0.0.1."""
+    for _ in range(50):
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+        if port >= 65535:
+            continue
+        try:
+            with socket.socket() as a, socket.socket() as b:
+                a.bind(("127.0.0.1", port))
+                b.bind(("127.0.0.1", port + 1))
+            return port
+        except OSError:
+            continue
+    raise AssertionError("no two consecutive free ports")
+
+
+def assert_same_run(launched: Path, single: Path, tolerance: float = 1e-9) -> float:
+    """trajectory.npz of a launch equals that of ``nhpbc run``; returns the largest difference."""
+    a, b = np.load(launched / "trajectory.npz"), np.load(single / "trajectory.npz")
+    assert sorted(a.files) == sorted(b.files)
+    worst = 0.0
+    for key in b.files:
+        x, y = a[key], b[key]
+        assert x.shape == y.shape, key
+        if y.dtype.kind != "f":
+            assert np.array_equal(x, y), key
+            continue
+        assert np.array_equal(np.isnan(x), np.isnan(y)), key
+        finite = ~np.isnan(y)
+        if finite.any():
+            gap = np.abs(x[finite] - y[finite])
+            assert np.all(gap <= tolerance * (1.0 + np.abs(y[finite]))), (key, gap.max())
+            worst = max(worst, float(gap.max()))
+    return worst
+
+
+@pytest.fixture(scope="module")
+def valk(tmp_path_factory):
+    """valk2018_pendulums for 1 s at 100 Hz and its single-process sampled run."""
+    folder = tmp_path_factory.mktemp("valk")
+    path = scenario_copy(folder, "valk2018_pendulums", 1.0)
+    single = folder / "run"
+    assert main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"]) == 1
+    return path, single
+
+
+@pytest.mark.parametrize(
+    ("name", "workers"),
+    [("valk2018_pendulums", None), ("ddr_formation", "2"), ("paper_heterogeneous", "2")],
+)
+def test_lockstep_equals_the_sampled_run(tmp_path, valk, name, workers):
+    if name == "valk2018_pendulums":
+        path, single = valk
+    else:
+        path = scenario_copy(tmp_path, name, 0.4)
+        single = tmp_path / "run"
+        main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"])
+    out = tmp_path / "launch"
+    args = ["launch", str(path), "-o", str(out), "--quiet", "--no-figures", "--no-scene"]
+    code = main([*args, *(["--workers", workers] if workers else [])])
+    reference = json.loads((single / "summary.json").read_text(encoding="utf-8"))
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert code == reference["exit_code"]
+    assert summary["distributed"]["mode"] == "lockstep"
+    assert summary["distributed"]["processes"] == (int(workers) if workers else 3)
+    assert summary["distributed"]["dropped"] == []
+    assert_same_run(out, single)
+    for key in ("agents", "edges", "team", "avoidance"):
+        assert (key in summary) == (key in reference), key
+    for agent, entry in reference["agents"].items():
+        assert summary["agents"][agent]["status"] == entry["status"]
+    assert not processes_mentioning(str(path))
+
+
+def test_an_external_program_joins_as_one_agent(tmp_path, valk):
+    """docs/examples/join_agent.py plays F: D and E run as in the single process."""
+    path, single = valk
+    port = two_free_ports()
+    out = tmp_path / "launch"
+    process = launcher(
+        str(path), "-o", str(out), "--external", "F", "--ports", str(port), "--no-figures",
+        "--no-scene", "--json",
+    )  # fmt: skip
+    try:
+        assert process.stderr is not None
+        line = process.stderr.readline()
+        assert f"tcp/127.0.0.1:{port} (D)" in line, line
+        client = subprocess.run(
+            [
+                sys.executable, str(CLIENT), "--connect", f"tcp/127.0.0.1:{port}",
+                "--connect", f"tcp/127.0.0.1:{port + 1}", "--rate", "100", "--duration", "1",
+            ],  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert client.returncode == 0, client.stderr
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    summary = json.loads(stdout)
+    assert summary["agents"]["F"]["status"] == "external"
+    a, b = np.load(out / "trajectory.npz"), np.load(single / "trajectory.npz")
+    for key in ("D/q", "E/q", "D/tau", "E/tau", "E/z"):
+        assert np.max(np.abs(a[key] - b[key])) < 1e-9, key
+    assert "F/q" not in a.files
+    trajectory = np.array(json.loads(client.stdout)["trajectory"])
+    assert np.max(np.abs(trajectory[::5, 1] - b["F/q"][:, 0])) < 1e-9  # log every 5th sample
+    assert not processes_mentioning(str(path))
+
+
+def test_sigkill_of_one_agent_is_survived_in_realtime(tmp_path):
+    path = scenario_copy(tmp_path, "valk2018_pendulums", 3.0, "\nnetwork: {timeout: 0.5}")
+    out, pids_path = tmp_path / "launch", tmp_path / "pids.json"
+    process = launcher(
+        str(path), "-o", str(out), "--mode", "realtime", "--pid-file", str(pids_path),
+        "--quiet", "--no-figures", "--no-scene",
+    )  # fmt: skip
+    try:
+        pids = wait_for_file(pids_path, process)
+        assert sorted(pids) == ["D", "E", "F"] and len(set(pids.values())) == 3
+        time.sleep(1.2)
+        os.kill(pids["E"], signal.SIGKILL)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 1, stderr
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    entry = summary["agents"]["E"]
+    assert entry["status"] == "failed" and "SIGKILL" in entry["process"]
+    # Dropped one timeout after its last message, well before the end.
+    assert 0.4 <= entry["failed_at"] - entry["last_heard"] <= 1.5
+    assert 0.5 < entry["last_heard"] < 2.6
+    assert summary["distributed"]["dropped"] == ["E"]
+    for name in ("D", "F"):
+        assert summary["agents"][name]["status"] == "no_goal"
+    arrays = np.load(out / "trajectory.npz")
+    assert arrays["t"][-1] == pytest.approx(3.0) and "E/q" not in arrays.files
+    network = summary["network"]
+    for edge in ("D->E/z", "E->D/z", "E->F/z", "F->E/z"):
+        stats = network["edges"][edge]
+        assert 0 < stats["p50_ms"] <= stats["p99_ms"] <= stats["max_ms"] < 1000
+        assert stats["lost"] >= 0 and stats["received"] > 50
+    assert network["agents"]["D"]["samples"] == 301
+    assert 0 <= network["agents"]["D"]["deadline_misses"] <= 301
+    assert not any(alive(pid) for pid in pids.values())
+
+
+def test_sigint_to_the_launcher_ends_every_agent_and_writes_nothing(tmp_path):
+    path = scenario_copy(tmp_path, "valk2018_pendulums", 60.0)
+    out, pids_path = tmp_path / "launch", tmp_path / "pids.json"
+    process = launcher(str(path), "-o", str(out), "--pid-file", str(pids_path), "--no-scene")
+    try:
+        pids = wait_for_file(pids_path, process)
+        time.sleep(0.5)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=30)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "nothing was written" in stderr
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    assert not any(alive(pid) for pid in pids.values())
+    assert not processes_mentioning(str(path))
+
+
+def test_an_agent_that_cannot_start_stops_the_launch(tmp_path):
+    path = scenario_copy(tmp_path, "valk2018_pendulums", 1.0)
+    port = two_free_ports()
+    out = tmp_path / "launch"
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", port + 1))
+        taken.listen()
+        process = launcher(str(path), "-o", str(out), "--ports", str(port), "--no-scene")
+        try:
+            _, stderr = process.communicate(timeout=60)
+        finally:
+            process.kill()
+            process.wait()
+    assert process.returncode == 2, stderr
+    assert "agent E could not start" in stderr and f"127.0.0.1:{port + 1}" in stderr, stderr
+    assert "Traceback" not in stderr and not out.exists()
+    assert not processes_mentioning(str(path))
+
+
+def test_bad_input_names_the_field(tmp_path, capsys):
+    continuous = tmp_path / "continuous.yaml"
+    text = (ROOT / "scenarios" / "valk2018_pendulums.yaml").read_text(encoding="utf-8")
+    continuous.write_text(text, encoding="utf-8")
+    assert main(["launch", str(continuous), "-o", str(tmp_path / "a")]) == 2
+    assert "control_rate" in capsys.readouterr().err
+    sampled = scenario_copy(tmp_path, "valk2018_pendulums", 1.0)
+    assert main(["launch", str(sampled), "-o", str(tmp_path / "b"), "--workers", "4"]) == 2
+    assert "--workers: must be in 1..3" in capsys.readouterr().err
+    assert main(["launch", str(sampled), "-o", str(tmp_path / "c"), "--external", "Z"]) == 2
+    assert "--external: no agent 'Z'" in capsys.readouterr().err
+    assert main(["agent", str(sampled), "--name", "Z", "-o", str(tmp_path / "d")]) == 2
+    assert "--name: no agent 'Z'" in capsys.readouterr().err
+    bad = tmp_path / "timeout.yaml"
+    bad.write_text(sampled.read_text() + "network: {timeout: -1}\n", encoding="utf-8")
+    assert main(["launch", str(bad), "-o", str(tmp_path / "e")]) == 2
+    assert "network.timeout" in capsys.readouterr().err
+    assert not any(p.exists() for p in (tmp_path / x for x in "abcde"))
