@@ -153,7 +153,10 @@ def _parser() -> argparse.ArgumentParser:
     launch.add_argument("scenario", type=Path, help="scenario YAML file (needs control_rate)")
     launch.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>)")
     launch.add_argument(
-        "--workers", type=int, metavar="K", help="host the agents in K processes (default: one each)"
+        "--workers",
+        type=int,
+        metavar="K",
+        help="host the agents in K processes (default: one each)",
     )
     launch.add_argument(
         "--mode",
@@ -215,7 +218,9 @@ def _parser() -> argparse.ArgumentParser:
         metavar="EPOCH",
         help="realtime: wall-clock time (Unix seconds) of the first sample (default: now)",
     )
-    agent.add_argument("-o", "--output", type=Path, help="output folder (default out/<name>-<agent>)")
+    agent.add_argument(
+        "-o", "--output", type=Path, help="output folder (default out/<name>-<agent>)"
+    )
     agent.add_argument("--quiet", action="store_true", help="no report")
     agent.add_argument("--lifeline", action="store_true", help=argparse.SUPPRESS)
 

@@ -21,8 +21,6 @@ import pytest
 
 from nhpbc.cli import main
 
-pytest.importorskip("zenoh")
-
 ROOT = Path(__file__).resolve().parents[1]
 CLIENT = ROOT / "docs" / "examples" / "join_agent.py"
 
@@ -185,8 +183,16 @@ def test_an_external_program_joins_as_one_agent(tmp_path, valk):
         assert f"tcp/127.0.0.1:{port} (D)" in line, line
         client = subprocess.run(
             [
-                sys.executable, str(CLIENT), "--connect", f"tcp/127.0.0.1:{port}",
-                "--connect", f"tcp/127.0.0.1:{port + 1}", "--rate", "100", "--duration", "1",
+                sys.executable,
+                str(CLIENT),
+                "--connect",
+                f"tcp/127.0.0.1:{port}",
+                "--connect",
+                f"tcp/127.0.0.1:{port + 1}",
+                "--rate",
+                "100",
+                "--duration",
+                "1",
             ],  # fmt: skip
             capture_output=True,
             text=True,
@@ -237,7 +243,9 @@ def test_sigkill_of_one_agent_is_survived_in_realtime(tmp_path):
     arrays = np.load(out / "trajectory.npz")
     assert arrays["t"][-1] == pytest.approx(3.0) and "E/q" not in arrays.files
     network = summary["network"]
-    for edge in ("D->E/z", "E->D/z", "E->F/z", "F->E/z"):
+    # Measured by the receivers: E's own measurements died with it.
+    assert sorted(network["edges"]) == ["E->D/z", "E->F/z"]
+    for edge in ("E->D/z", "E->F/z"):
         stats = network["edges"][edge]
         assert 0 < stats["p50_ms"] <= stats["p99_ms"] <= stats["max_ms"] < 1000
         assert stats["lost"] >= 0 and stats["received"] > 50

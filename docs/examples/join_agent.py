@@ -1,4 +1,4 @@
-"""Join a running ``nhpbc launch`` as one agent, with zenoh and numpy only.
+r"""Join a running ``nhpbc launch`` as one agent, with zenoh and numpy only.
 
 This program is the leader F of ``scenarios/valk2018_pendulums.yaml`` (a
 point mass of 15 kg on a line, passive IDA-PBC with K_v = 15, pulled to
@@ -61,7 +61,9 @@ def main() -> None:
     session = zenoh.open(config)
     inbox: queue.Queue[bytes] = queue.Queue()
     key = f"nhpbc/{args.scenario}/{args.neighbour}/z"
-    subscriber = session.declare_subscriber(key, lambda sample: inbox.put(sample.payload.to_bytes()))
+    subscriber = session.declare_subscriber(
+        key, lambda sample: inbox.put(sample.payload.to_bytes())
+    )
     publisher = session.declare_publisher(f"nhpbc/{args.scenario}/{args.name}/z")
 
     period = 1.0 / args.rate

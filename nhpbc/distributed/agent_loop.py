@@ -217,7 +217,9 @@ class _Neighbours:
         return found
 
     def waiting_for(self, step: int) -> list[tuple[int, str]]:
-        return [key for key in self.keys if key[0] not in self.dropped and step not in self.pending[key]]
+        return [
+            key for key in self.keys if key[0] not in self.dropped and step not in self.pending[key]
+        ]
 
     def consume(self, step: int) -> None:
         """Hold sample ``step`` of every sender (lockstep) and forget older ones."""
@@ -237,7 +239,9 @@ class _Neighbours:
         return max(sequences) * period if sequences else None
 
 
-def _drop_edges(groups: list[Any], dead: int, names: list[str]) -> dict[int, tuple[int, int, Array]]:
+def _drop_edges(
+    groups: list[Any], dead: int, names: list[str]
+) -> dict[int, tuple[int, int, Array]]:
     """Take the dead agent's edges out of the hosted laws.
 
     Batched groups get zero weights on the dead neighbour (an exact zero in

@@ -324,7 +324,8 @@ def _await_ready(pool: list[Worker]) -> None:
                 assert worker.process is not None
                 if not worker.ready and worker.process.poll() is not None:
                     raise AgentStartError(
-                        worker.agents, worker.last_error() or _describe_exit(worker.process.returncode)
+                        worker.agents,
+                        worker.last_error() or _describe_exit(worker.process.returncode),
                     )
             if time.monotonic() > deadline:
                 late = [name for w in pool if not w.ready for name in w.agents]

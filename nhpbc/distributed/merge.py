@@ -24,9 +24,7 @@ from .agent_loop import Part
 
 
 def _cut(log: AgentLog, rows: int) -> AgentLog:
-    values = {
-        name: (None if value is None else value[:rows]) for name, value in vars(log).items()
-    }
+    values = {name: (None if value is None else value[:rows]) for name, value in vars(log).items()}
     return AgentLog(**values)
 
 

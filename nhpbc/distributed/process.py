@@ -41,7 +41,7 @@ def _await_start() -> float | None:
 
 
 def read_part(folder: Path) -> Any:
-    """The :class:`~nhpbc.distributed.agent_loop.Part` written by ``nhpbc agent`` into ``folder``."""
+    """The :class:`~nhpbc.distributed.agent_loop.Part` that ``nhpbc agent`` wrote in ``folder``."""
     with open(folder / "part.pkl", "rb") as stream:
         return pickle.load(stream)
 

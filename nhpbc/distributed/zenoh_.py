@@ -51,12 +51,23 @@ class LinkError(NhpbcError):
     """A zenoh session could not be opened (an endpoint taken or malformed)."""
 
 
+def _zenoh() -> Any:
+    """The zenoh module, or an error that says how to install it."""
+    try:
+        import zenoh
+    except ImportError as error:
+        raise LinkError(
+            f"agents as processes need eclipse-zenoh ({error}): "
+            "pip install 'nhpbc[distributed]' (or pip install eclipse-zenoh)"
+        ) from None
+    return zenoh
+
+
 def session_config(
     listen: Iterable[str] = (), connect: Iterable[str] = (), client: bool = False
 ) -> Any:
-    """A :class:`zenoh.Config`: peer (or client) mode, explicit endpoints, no multicast scouting."""
-    import zenoh
-
+    """A ``zenoh.Config``: peer (or client) mode, explicit endpoints, no multicast scouting."""
+    zenoh = _zenoh()
     config = zenoh.Config()
     config.insert_json5("mode", json.dumps("client" if client else "peer"))
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -89,8 +100,7 @@ class ZenohLink:
         connect: Iterable[str] = (),
         client: bool = False,
     ) -> None:
-        import zenoh
-
+        zenoh = _zenoh()
         self.scenario = scenario
         self.listen = list(listen)
         self.connect = list(connect)
