@@ -412,8 +412,9 @@ def run_agents(
         views = [z] * len(groups)
         for g, (dead, own, offset) in substitutions.items():
             assert z is not None
-            views[g] = z.copy()
-            views[g][dead] = z[own] - offset  # that edge's error is zero: dropped
+            view = z.copy()
+            view[dead] = z[own] - offset  # that edge's error is zero: dropped
+            views[g] = view
         for g, (group, state) in enumerate(zip(groups, states, strict=True)):
             modes[g], made = group.settle(t, state, modes[g], views[g])
             for j, guard, before, after in made:

@@ -24,8 +24,10 @@ from .agent_loop import Part
 
 
 def _cut(log: AgentLog, rows: int) -> AgentLog:
-    values = {name: (None if value is None else value[:rows]) for name, value in vars(log).items()}
-    return AgentLog(**values)
+    values: dict[str, Any] = {
+        name: value[:rows] for name, value in vars(log).items() if value is not None
+    }
+    return replace(log, **values)
 
 
 def _cut_avoidance(log: AvoidanceLog, rows: int) -> AvoidanceLog:
