@@ -168,6 +168,39 @@ def test_lockstep_equals_the_sampled_run(tmp_path, valk, name, workers):
     assert not processes_mentioning(str(path))
 
 
+ROUTER = """
+import json, sys, time, zenoh
+config = zenoh.Config()
+config.insert_json5("mode", '"router"')
+config.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+config.insert_json5("scouting/multicast/enabled", "false")
+session = zenoh.open(config)
+print("ROUTER", flush=True)
+time.sleep(120)
+"""
+
+
+def test_lockstep_through_a_zenoh_router(tmp_path, valk):
+    path, single = valk
+    endpoint = f"tcp/127.0.0.1:{two_free_ports()}"
+    router = subprocess.Popen(
+        [sys.executable, "-c", ROUTER, endpoint], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert router.stdout is not None and router.stdout.readline().strip() == "ROUTER"
+        out = tmp_path / "launch"
+        args = ["-o", str(out), "--connect", endpoint, "--workers", "2", "--quiet"]
+        args += ["--no-figures", "--no-scene"]
+        assert main(["launch", str(path), *args]) == 1  # no consensus in 1 s, like the run
+    finally:
+        router.kill()
+        router.wait()
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["distributed"]["transport"] == f"zenoh client of {endpoint}"
+    assert_same_run(out, single)
+    assert not processes_mentioning(str(path))
+
+
 def test_an_external_program_joins_as_one_agent(tmp_path, valk):
     """docs/examples/join_agent.py plays F: D and E run as in the single process."""
     path, single = valk
@@ -257,9 +290,12 @@ def test_sigkill_of_one_agent_is_survived_in_realtime(tmp_path):
 def test_sigint_to_the_launcher_ends_every_agent_and_writes_nothing(tmp_path):
     path = scenario_copy(tmp_path, "valk2018_pendulums", 60.0)
     out, pids_path = tmp_path / "launch", tmp_path / "pids.json"
-    process = launcher(str(path), "-o", str(out), "--pid-file", str(pids_path), "--no-scene")
+    process = launcher(
+        str(path), "-o", str(out), "--pid-file", str(pids_path), "--no-scene", "--workers", "2"
+    )
     try:
         pids = wait_for_file(pids_path, process)
+        assert sorted(pids) == ["D", "E", "F"] and pids["D"] == pids["E"] != pids["F"]
         time.sleep(0.5)
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=30)
@@ -281,14 +317,17 @@ def test_an_agent_that_cannot_start_stops_the_launch(tmp_path):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", port + 1))
         taken.listen()
-        process = launcher(str(path), "-o", str(out), "--ports", str(port), "--no-scene")
+        # Two processes: D and E on the first port, F on the one that is taken.
+        process = launcher(
+            str(path), "-o", str(out), "--ports", str(port), "--no-scene", "--workers", "2"
+        )
         try:
             _, stderr = process.communicate(timeout=60)
         finally:
             process.kill()
             process.wait()
     assert process.returncode == 2, stderr
-    assert "agent E could not start" in stderr and f"127.0.0.1:{port + 1}" in stderr, stderr
+    assert "agent F could not start" in stderr and f"127.0.0.1:{port + 1}" in stderr, stderr
     assert "Traceback" not in stderr and not out.exists()
     assert not processes_mentioning(str(path))
 
