@@ -25,7 +25,8 @@ Two ways to pace it:
 
 A neighbour from whom nothing has come for ``network.timeout`` seconds (wall
 clock; in lockstep any message counts, since a live neighbour may itself be
-waiting) is silent: it is dropped, its edges leave the hosted laws (an
+waiting), and who has not sent the run's last sample (then it has finished),
+is silent: it is dropped, its edges leave the hosted laws (an
 exact zero: their weights, or for an agent stepped on its own the z that
 makes its error zero), its last pose stays as an obstacle at rest, and it
 is reported with the sample at which it was dropped (``failed_at``).
@@ -121,8 +122,11 @@ def network_timeout(scenario: Any) -> float:
 class _Neighbours:
     """The senders one process listens to, their messages, and who fell silent."""
 
-    def __init__(self, team: Team, local: list[int], link: ZenohLink, timeout: float) -> None:
+    def __init__(
+        self, team: Team, local: list[int], link: ZenohLink, timeout: float, last: int
+    ) -> None:
         agents = team.agents
+        self.last = last  # the last sample: a sender that sent it has finished, not failed
         local_set = set(local)
         z_from: set[int] = set()
         self.listened: dict[str, list[str]] = {}
@@ -202,6 +206,8 @@ class _Neighbours:
         now = self.now()
         found = []
         for j in sorted({j for j, _ in self.keys} - set(self.dropped)):
+            if self.finished(j):
+                continue
             heard = self.alive_at[j]
             if heard is None:
                 if now > max(STARTUP_GRACE, self.timeout):
@@ -215,6 +221,14 @@ class _Neighbours:
                 if all(name in self.inboxes[k].silent(now) for k in kinds):
                     found.append(j)
         return found
+
+    def finished(self, j: int) -> bool:
+        """Sender ``j`` has sent its last sample (its process may be gone: not a failure)."""
+        name = self.names[j]
+        return any(
+            inbox.newest.get(name) is not None and inbox.newest[name].sequence >= self.last  # type: ignore[union-attr]
+            for inbox in self.inboxes.values()
+        )
 
     def waiting_for(self, step: int) -> list[tuple[int, str]]:
         return [
@@ -307,7 +321,7 @@ def run_agents(
     local = sorted(team.index[name] for name in names)
     groups = team.build_groups(options.batch, only=set(local))
     where = {int(i): (g, j) for g, group in enumerate(groups) for j, i in enumerate(group.members)}
-    neighbours = _Neighbours(team, local, link, network_timeout(scenario))
+    neighbours = _Neighbours(team, local, link, network_timeout(scenario), steps)
     lockstep = mode == "lockstep"
     recorder = Recorder(team, groups, rows)
     x = team.initial_state()
