@@ -39,7 +39,10 @@ from typing import IO, Any
 from ..exceptions import ConfigurationError, NhpbcError
 
 STARTUP_TIMEOUT = 60.0
-"""Seconds the agent processes may take to open their sessions."""
+"""Seconds the agent processes may take to open their sessions, plus :data:`STARTUP_PER_PROCESS`."""
+
+STARTUP_PER_PROCESS = 5.0
+"""Further seconds per process: each loads nhpbc and its scenario (about 1.4 s of CPU, measured)."""
 
 STOP_GRACE = 5.0
 """Seconds between SIGTERM and SIGKILL when the launcher stops its processes."""
@@ -317,7 +320,8 @@ def _await_ready(pool: list[Worker]) -> None:
     for worker in pool:
         assert worker.process is not None and worker.process.stdout is not None
         selector.register(worker.process.stdout, selectors.EVENT_READ, worker)
-    deadline = time.monotonic() + STARTUP_TIMEOUT
+    allowed = STARTUP_TIMEOUT + STARTUP_PER_PROCESS * len(pool)
+    deadline = time.monotonic() + allowed
     try:
         while not all(w.ready for w in pool):
             for worker in pool:
@@ -329,7 +333,7 @@ def _await_ready(pool: list[Worker]) -> None:
                     )
             if time.monotonic() > deadline:
                 late = [name for w in pool if not w.ready for name in w.agents]
-                raise AgentStartError(late, f"no session after {STARTUP_TIMEOUT:g} s")
+                raise AgentStartError(late, f"no session after {allowed:g} s (a loaded machine?)")
             for key, _ in selector.select(timeout=0.1):
                 line = key.fileobj.readline()  # type: ignore[union-attr]
                 if line.strip() == "READY":
