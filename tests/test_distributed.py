@@ -140,34 +140,6 @@ def valk(tmp_path_factory):
     return path, single
 
 
-@pytest.mark.parametrize(
-    ("name", "workers"),
-    [("valk2018_pendulums", None), ("ddr_formation", "2"), ("paper_heterogeneous", "2")],
-)
-def test_lockstep_equals_the_sampled_run(tmp_path, valk, name, workers):
-    if name == "valk2018_pendulums":
-        path, single = valk
-    else:
-        path = scenario_copy(tmp_path, name, 0.4)
-        single = tmp_path / "run"
-        main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"])
-    out = tmp_path / "launch"
-    args = ["launch", str(path), "-o", str(out), "--quiet", "--no-figures", "--no-scene"]
-    code = main([*args, *(["--workers", workers] if workers else [])])
-    reference = json.loads((single / "summary.json").read_text(encoding="utf-8"))
-    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    assert code == reference["exit_code"]
-    assert summary["distributed"]["mode"] == "lockstep"
-    assert summary["distributed"]["processes"] == (int(workers) if workers else 3)
-    assert summary["distributed"]["dropped"] == []
-    assert_same_run(out, single)
-    for key in ("agents", "edges", "team", "avoidance"):
-        assert (key in summary) == (key in reference), key
-    for agent, entry in reference["agents"].items():
-        assert summary["agents"][agent]["status"] == entry["status"]
-    assert not processes_mentioning(str(path))
-
-
 ROUTER = """
 import json, sys, time, zenoh
 config = zenoh.Config()
@@ -180,24 +152,57 @@ time.sleep(120)
 """
 
 
-def test_lockstep_through_a_zenoh_router(tmp_path, valk):
-    path, single = valk
+@pytest.fixture
+def router():
+    """A zenoh router on a free loopback port (zenoh's own, from the Python package)."""
     endpoint = f"tcp/127.0.0.1:{two_free_ports()}"
-    router = subprocess.Popen(
+    process = subprocess.Popen(
         [sys.executable, "-c", ROUTER, endpoint], stdout=subprocess.PIPE, text=True
     )
     try:
-        assert router.stdout is not None and router.stdout.readline().strip() == "ROUTER"
-        out = tmp_path / "launch"
-        args = ["-o", str(out), "--connect", endpoint, "--workers", "2", "--quiet"]
-        args += ["--no-figures", "--no-scene"]
-        assert main(["launch", str(path), *args]) == 1  # no consensus in 1 s, like the run
+        assert process.stdout is not None and process.stdout.readline().strip() == "ROUTER"
+        yield endpoint
     finally:
-        router.kill()
-        router.wait()
+        process.kill()
+        process.wait()
+
+
+@pytest.mark.parametrize(
+    ("name", "workers", "through_router"),
+    [
+        ("valk2018_pendulums", None, False),
+        ("ddr_formation", "2", True),
+        ("paper_heterogeneous", "2", False),
+    ],
+)
+def test_lockstep_equals_the_sampled_run(tmp_path, valk, request, name, workers, through_router):
+    if name == "valk2018_pendulums":
+        path, single = valk
+    else:
+        path = scenario_copy(tmp_path, name, 0.4)
+        single = tmp_path / "run"
+        main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"])
+    out = tmp_path / "launch"
+    args = ["launch", str(path), "-o", str(out), "--quiet", "--no-figures", "--no-scene"]
+    if workers:
+        args += ["--workers", workers]
+    endpoint = request.getfixturevalue("router") if through_router else None
+    if endpoint:
+        args += ["--connect", endpoint]
+    code = main(args)
+    reference = json.loads((single / "summary.json").read_text(encoding="utf-8"))
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    assert summary["distributed"]["transport"] == f"zenoh client of {endpoint}"
+    assert code == reference["exit_code"]
+    assert summary["distributed"]["mode"] == "lockstep"
+    assert summary["distributed"]["processes"] == (int(workers) if workers else 3)
+    assert summary["distributed"]["dropped"] == []
+    transport = f"zenoh client of {endpoint}" if endpoint else "zenoh peers"
+    assert summary["distributed"]["transport"] == transport
     assert_same_run(out, single)
+    for key in ("agents", "edges", "team", "avoidance"):
+        assert (key in summary) == (key in reference), key
+    for agent, entry in reference["agents"].items():
+        assert summary["agents"][agent]["status"] == entry["status"]
     assert not processes_mentioning(str(path))
 
 
