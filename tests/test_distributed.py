@@ -350,8 +350,26 @@ def test_bad_input_names_the_field(tmp_path, capsys):
     assert "--external: no agent 'Z'" in capsys.readouterr().err
     assert main(["agent", str(sampled), "--name", "Z", "-o", str(tmp_path / "d")]) == 2
     assert "--name: no agent 'Z'" in capsys.readouterr().err
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        args = [
+            "agent",
+            str(sampled),
+            "--name",
+            "D",
+            "--listen",
+            endpoint,
+            "-o",
+            str(tmp_path / "f"),
+        ]
+        assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"cannot open a zenoh session on {endpoint}" in err and "Address already in use" in err
+    assert ".rs:" not in err and "Traceback" not in err
     bad = tmp_path / "timeout.yaml"
     bad.write_text(sampled.read_text() + "network: {timeout: -1}\n", encoding="utf-8")
     assert main(["launch", str(bad), "-o", str(tmp_path / "e")]) == 2
     assert "network.timeout" in capsys.readouterr().err
-    assert not any(p.exists() for p in (tmp_path / x for x in "abcde"))
+    assert not any(p.exists() for p in (tmp_path / x for x in "abcdef"))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import queue
+import re
 import time
 from collections.abc import Iterable
 from typing import Any, NamedTuple
@@ -111,9 +112,12 @@ class ZenohLink:
             self.session = zenoh.open(session_config(self.listen, self.connect, client))
         except Exception as error:  # zenoh raises its own ZError
             where = ", ".join(self.listen + self.connect) or "(no endpoint)"
+            # zenoh's message names its Rust source files: keep the words only.
+            reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(error))
+            reason = reason.replace(": [", ": ").strip(" .[]")
             raise LinkError(
-                f"cannot open a zenoh session on {where}: {error}; choose free ports "
-                "(leave --ports out) or check the endpoint (tcp/HOST:PORT)"
+                f"cannot open a zenoh session on {where}: {reason}; choose a free port "
+                "(nhpbc launch: leave --ports out) or check the endpoint (tcp/HOST:PORT)"
             ) from None
 
     def publish(self, agent: str, kind: str, payload: bytes) -> None:
