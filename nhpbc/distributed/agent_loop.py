@@ -63,6 +63,9 @@ RESEND = 0.05
 STARTUP_GRACE = 20.0
 """Seconds a neighbour may take to send its first message before it counts as silent."""
 
+MATCH_WAIT = 10.0
+"""Realtime: seconds a process waits for its readers' subscriptions before it reports ready."""
+
 DEFAULT_TIMEOUT = 1.0
 """``network.timeout`` when the scenario has no ``network:`` section [s]."""
 
@@ -78,8 +81,11 @@ class Part:
             [s, simulated time].
         latency: per sender and kind (``"a/z"``), the latencies of the messages
             used [s] (realtime only).
-        lost: per sender and kind, sequence numbers below the newest received
-            that never arrived (realtime only).
+        lost: per sender and kind, sequence numbers between the first and the
+            newest received that never arrived (realtime only).
+        first: per sender and kind, the sequence number of the first message
+            received (those before it were sent before the subscription
+            reached the sender).
         deadline_misses: control samples whose work ended after their deadline.
         steps: control samples run.
         mode: ``lockstep`` or ``realtime``.
@@ -91,6 +97,7 @@ class Part:
     dropped: dict[str, dict[str, float]] = field(default_factory=dict)
     latency: dict[str, list[float]] = field(default_factory=dict)
     lost: dict[str, int] = field(default_factory=dict)
+    first: dict[str, int] = field(default_factory=dict)
     deadline_misses: int = 0
     steps: int = 0
     mode: str = "lockstep"
@@ -167,6 +174,7 @@ class _Neighbours:
         self.dropped: dict[int, float] = {}
         self.latency: dict[str, list[float]] = {f"{self.names[j]}/{k}": [] for j, k in self.keys}
         self.newest_sequence: dict[str, int] = {}
+        self.first_sequence: dict[str, int] = {}
         self.count: dict[str, int] = {}
 
     def now(self) -> float:
@@ -192,6 +200,7 @@ class _Neighbours:
         self.latency[name].append(item.arrived - message.stamp)
         self.count[name] = self.count.get(name, 0) + 1
         self.newest_sequence[name] = max(self.newest_sequence.get(name, -1), message.sequence)
+        self.first_sequence.setdefault(name, message.sequence)
         self._hold(j, item.kind, message)
 
     def _hold(self, j: int, kind: str, message: Message) -> None:
@@ -253,6 +262,29 @@ class _Neighbours:
         return max(sequences) * period if sequences else None
 
 
+def _await_readers(team: Team, local: list[int], link: ZenohLink) -> None:
+    """Wait until every key with a reader in another process is matched, at most MATCH_WAIT s.
+
+    In realtime a message sent before its subscriber is known is lost for
+    good (measured: the first 31 samples of a 100 Hz run, without this wait).
+    """
+    local_set = set(local)
+    keys = []
+    for i in local:
+        agent = team.agents[i]
+        if i in team.cooperative and set(agent.controller.neighbours) - {  # type: ignore[attr-defined]
+            team.agents[j].name for j in local_set
+        }:
+            keys.append((agent.name, "z"))
+        if team.avoidance is not None and len(local_set) < len(team.agents):
+            keys.append((agent.name, "pose"))
+    deadline = time.monotonic() + MATCH_WAIT
+    while keys and time.monotonic() < deadline:
+        keys = [key for key in keys if not link.matched(*key)]
+        if keys:
+            time.sleep(0.01)
+
+
 def _drop_edges(
     groups: list[Any], dead: int, names: list[str]
 ) -> dict[int, tuple[int, int, Array]]:
@@ -283,6 +315,7 @@ def run_agents(
     mode: str = "lockstep",
     start: float | None = None,
     on_sample: Callable[[float], None] | None = None,
+    ready: Callable[[], float | None] | None = None,
 ) -> Part:
     """Run the agents ``names`` of ``scenario`` against their neighbours over ``link``.
 
@@ -294,6 +327,10 @@ def run_agents(
         start: realtime: wall-clock time (``time.time()``) of sample 0;
             None starts now.
         on_sample: called with the simulated time at each logged sample.
+        ready: called once the subscriptions are declared (realtime: and the
+            neighbours' subscriptions have reached this process's publishers,
+            or :data:`MATCH_WAIT` has passed); it may return the start time,
+            which then replaces ``start`` (a launcher's common start).
 
     Returns:
         The :class:`Part` of this process.
@@ -323,6 +360,10 @@ def run_agents(
     where = {int(i): (g, j) for g, group in enumerate(groups) for j, i in enumerate(group.members)}
     neighbours = _Neighbours(team, local, link, network_timeout(scenario), steps)
     lockstep = mode == "lockstep"
+    if not lockstep:
+        _await_readers(team, local, link)
+    if ready is not None:
+        start = ready()
     recorder = Recorder(team, groups, rows)
     x = team.initial_state()
     events: list[SwitchEvent] = []
@@ -457,9 +498,11 @@ def run_agents(
     result.failed_at = failed_at
     result.mode = "sampled"
     result.rhs_evaluations = team.evaluations
+    # Lost: gaps between the first and the newest message received; before
+    # the first: sent while the subscription was still on its way.
     lost = {
-        name: neighbours.newest_sequence[name] + 1 - neighbours.count[name]
-        for name in neighbours.newest_sequence
+        name: newest + 1 - neighbours.first_sequence[name] - neighbours.count[name]
+        for name, newest in neighbours.newest_sequence.items()
     }
     return Part(
         names=[agent_names[i] for i in local],
@@ -467,6 +510,7 @@ def run_agents(
         dropped=dropped,
         latency={k: v for k, v in neighbours.latency.items() if v},
         lost=lost,
+        first=dict(neighbours.first_sequence),
         deadline_misses=misses,
         steps=step + 1,
         mode=mode,

@@ -125,6 +125,7 @@ def network_statistics(parts: list[Part]) -> dict[str, Any]:
                 edges[f"{sender}->{reader}/{kind}"] = {
                     "received": len(values),
                     "lost": int(part.lost.get(key, 0)),
+                    "first_sequence": int(part.first.get(key, 0)),
                     **_milliseconds(values),
                 }
     return {"edges": dict(sorted(edges.items())), "agents": agents}

@@ -69,12 +69,16 @@ def agent_command(args: Any) -> int:
     check_output(output)
     link = ZenohLink(scenario.name, args.listen or [], args.connect or [], client=args.client)
     try:
-        start = args.start_at
+        ready = None
         if args.lifeline:
-            print("READY", flush=True)
-            start = _await_start()
-            threading.Thread(target=_watch_stdin, daemon=True).start()
-        part = run_agents(scenario, names, link, mode=args.mode, start=start)
+
+            def ready() -> float | None:
+                print("READY", flush=True)
+                start = _await_start()
+                threading.Thread(target=_watch_stdin, daemon=True).start()
+                return start
+
+        part = run_agents(scenario, names, link, mode=args.mode, start=args.start_at, ready=ready)
     finally:
         link.close()
     report = {

@@ -122,11 +122,29 @@ class ZenohLink:
 
     def publish(self, agent: str, kind: str, payload: bytes) -> None:
         """Put ``payload`` on ``agent``'s ``kind`` key."""
+        self.publisher(agent, kind).put(payload)
+
+    def matched(self, agent: str, kind: str) -> bool:
+        """A subscriber somewhere listens to ``agent``'s ``kind`` key (zenoh matching status)."""
+        return bool(self.publisher(agent, kind).matching_status.matching)
+
+    def publisher(self, agent: str, kind: str) -> Any:
+        """The publisher of ``agent``'s ``kind`` key (declared on first use)."""
         publisher = self._publishers.get((agent, kind))
         if publisher is None:
+            import zenoh
+
             key = key_expression(self.scenario, agent, kind)
-            publisher = self._publishers[(agent, kind)] = self.session.declare_publisher(key)
-        publisher.put(payload)
+            # Express: sent at once, not batched with later puts (a control
+            # sample is one small message per key). Block: a message is not
+            # dropped when the link's queue is full, it waits.
+            publisher = self._publishers[(agent, kind)] = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.REAL_TIME,
+                express=True,
+            )
+        return publisher
 
     def subscribe(self, agent: str, kind: str) -> None:
         """Receive ``agent``'s ``kind`` messages into :attr:`received`."""
