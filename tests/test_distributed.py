@@ -287,6 +287,8 @@ def test_sigkill_of_one_agent_is_survived_in_realtime(tmp_path):
         stats = network["edges"][edge]
         assert 0 < stats["p50_ms"] <= stats["p99_ms"] <= stats["max_ms"] < 1000
         assert stats["lost"] >= 0 and stats["received"] > 50
+        # Every process waited for its readers' subscriptions: nothing sent into the void.
+        assert stats["first_sequence"] == 0
     assert network["agents"]["D"]["samples"] == 301
     assert 0 <= network["agents"]["D"]["deadline_misses"] <= 301
     assert not any(alive(pid) for pid in pids.values())
