@@ -295,6 +295,8 @@ def launch(
         for worker in pool:
             assert worker.process is not None
             code = worker.process.wait()
+            if not quiet:  # its warnings, if any, are the user's to see
+                _forward_stderr(worker)
             if code == 0:
                 try:
                     worker.part = read_part(worker.folder)
@@ -312,6 +314,18 @@ def launch(
         # Children are gone here; their folders were only the launcher's input.
         stop_all(pool, grace=0.0)
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _forward_stderr(worker: Worker) -> None:
+    """Print what an agent process wrote on stderr, each line prefixed with its agents."""
+    try:
+        text = worker.stderr_path.read_text(encoding="utf-8")
+    except OSError:
+        return
+    who = ", ".join(worker.agents)
+    for line in text.splitlines():
+        if line.strip():
+            print(f"nhpbc: agent {who}: {line.removeprefix('nhpbc: ')}", file=sys.stderr)
 
 
 def _await_ready(pool: list[Worker]) -> None:
