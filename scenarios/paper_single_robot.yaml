@@ -34,6 +34,7 @@ agents:
       Q_s: 4.892
       Q_r: 0.01922
       reduced_damping: [4.588, 1.974]
+      stall_escape: false  # the paper's law as published (the remedy is on by default)
   - name: pbsc
     model: *robot
     initial: {q: [1.0, 1.0, 0.0], nu: [0.0, 0.0]}

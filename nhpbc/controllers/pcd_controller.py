@@ -16,7 +16,8 @@ when D_s^T Hess(V_ds) A_s = 0).
 
 Stalls. Branch 1 has spurious equilibria where the free directions are
 orthogonal to g = ∂V_ds/∂s ≠ 0 (docs/theory.md §6.1); the paper's proof misses them.
-The optional *re-aim* remedy (:class:`StallEscape`, off by default) adds a
+The *re-aim* remedy (:class:`StallEscape`; on by default in scenario files,
+off unless given in Python) adds a
 third mode: when the robot is at rest, away from the goal and abeam of g, the
 desired potential becomes ``V_d = ½ (r - r_a)^T Q_a (r - r_a)`` where ``r_a``
 minimises ``‖A_s(r)^T ĝ‖² / ‖A_s(r)‖²`` (free directions along g). V_ds is
@@ -72,6 +73,14 @@ class BranchSwitch:
 class StallEscape:
     """The re-aim remedy for the spurious equilibria of branch 1.
 
+    The two thresholds that decide what counts as a stall are tied to the
+    run's tolerances (:meth:`for_tolerances`, what a scenario file uses): a
+    rest closer to the goal than ``min_distance`` is left alone, so
+    ``min_distance`` must be smaller than the position tolerance, or a robot
+    could rest between the two for ever, neither re-aimed nor converged (a
+    dead band). The defaults here are those of the default tolerances
+    (position 1 cm, rest speed 1e-3).
+
     Attributes:
         velocity_threshold: ‖ν‖ below which the robot counts as at rest.
         abeam_threshold: |cos| of the angle between the free directions and
@@ -86,8 +95,11 @@ class StallEscape:
     abeam_threshold: float = 0.05
     aligned_threshold: float = 0.999
     rate_threshold: float = 0.05
-    min_distance: float = 0.02
+    min_distance: float = 0.005
     weight: float | list[float] | list[list[float]] = 1.0
+
+    #: min_distance as a fraction of the position tolerance (:meth:`for_tolerances`).
+    DISTANCE_FRACTION = 0.5
 
     def __post_init__(self) -> None:
         check_positive(self.velocity_threshold, "stall_escape.velocity_threshold")
@@ -100,6 +112,35 @@ class StallEscape:
                 "must lie between abeam_threshold and 1",
                 "e.g. abeam_threshold 0.05, aligned_threshold 0.999",
             )
+
+    @classmethod
+    def for_tolerances(
+        cls, position: float, rest_speed: float, **settings: object
+    ) -> StallEscape:
+        """The remedy whose stall test agrees with the tolerances of a run.
+
+        ``min_distance`` defaults to half the position tolerance [m] and
+        ``velocity_threshold`` to the rest speed; ``settings`` may set any
+        field, but a ``min_distance`` at or above ``position`` is refused
+        (the dead band of the class docstring).
+
+        Raises:
+            ConfigurationError: ``min_distance`` ≥ ``position``, naming
+                ``stall_escape.min_distance``.
+        """
+        given = {key: value for key, value in settings.items() if value is not None}
+        given.setdefault("min_distance", cls.DISTANCE_FRACTION * position)
+        given.setdefault("velocity_threshold", rest_speed)
+        escape = cls(**given)  # type: ignore[arg-type]
+        if escape.min_distance >= position:
+            raise ConfigurationError(
+                "stall_escape.min_distance",
+                f"{escape.min_distance:g} m is not below tolerances.position {position:g} m: "
+                "a robot could rest between the two for ever, neither re-aimed nor converged",
+                f"leave it out (default {cls.DISTANCE_FRACTION:g} x tolerances.position) "
+                "or make it smaller than tolerances.position",
+            )
+        return escape
 
 
 def wrap(angle: Array) -> Array:

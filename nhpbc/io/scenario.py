@@ -76,7 +76,6 @@ from .schema import (
     PvtolControllerSpec,
     PvtolSpec,
     ScenarioSpec,
-    StallEscapeSpec,
     TolerancesSpec,
     UrdfModelSpec,
     UrdfWheeledSpec,
@@ -175,7 +174,10 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
                 f"duplicate agent name '{name}' (also agents[{names.index(name)}].name)",
                 "give every agent a unique name",
             )
-    agents = [_build_agent(agent, f"agents[{i}]", base) for i, agent in enumerate(spec.agents)]
+    agents = [
+        _build_agent(agent, f"agents[{i}]", base, spec.tolerances)
+        for i, agent in enumerate(spec.agents)
+    ]
     graph = None
     if spec.graph is not None:
         graph = build_team(spec.graph, agents, spec.agents)
@@ -508,7 +510,9 @@ def _check_mass_matrix(model: PinocchioModel, q0: Any, field: str) -> None:
     )
 
 
-def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
+def _build_agent(
+    spec: AgentSpec, field: str, base_dir: Path, tolerances: TolerancesSpec | None = None
+) -> Agent:
     if isinstance(spec.model, UrdfWheeledSpec):
         _check_constraint_formulas(spec.model, f"{field}.model", spec.initial.q)
     model = build_model(spec.model, f"{field}.model", base_dir)
@@ -531,7 +535,12 @@ def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
         )
     try:
         controller = build_controller(
-            spec.controller, model, f"{field}.controller", f"{field}.model", spec.initial.q
+            spec.controller,
+            model,
+            f"{field}.controller",
+            f"{field}.model",
+            spec.initial.q,
+            tolerances,
         )
     except NotInPcdClass as error:
         needs = f"controller type '{spec.controller.type}' needs a model in the PCD class"
@@ -561,8 +570,13 @@ def build_controller(
     field: str = "controller",
     model_field: str = "model",
     initial_q: Any = None,
+    tolerances: TolerancesSpec | None = None,
 ) -> Controller:
-    """Controller from its spec, for ``model``."""
+    """Controller from its spec, for ``model``.
+
+    ``tolerances`` (default: the defaults of a scenario file) set the stall
+    test of ``pcd_ida_pbc``'s re-aim remedy (:meth:`StallEscape.for_tolerances`).
+    """
     if isinstance(spec, PassiveControllerSpec):
         if model.m < model.n - model.k:
             raise ConfigurationError(
@@ -632,8 +646,8 @@ def build_controller(
             # Team members without goal.s are built by build_team.
             assert spec.goal is not None and spec.goal.s is not None
             escape = spec.stall_escape
-            if escape is True:
-                escape = StallEscapeSpec()
+            tol = tolerances if tolerances is not None else TolerancesSpec()
+            settings = {} if escape is True or escape is False else escape.model_dump()
             return PcdController(
                 model,
                 goal_s=spec.goal.s,
@@ -651,7 +665,10 @@ def build_controller(
                 stall_escape=(
                     None
                     if escape is False
-                    else _scoped(lambda: StallEscape(**escape.model_dump()), f"{field}")  # type: ignore[union-attr]
+                    else _scoped(
+                        lambda: StallEscape.for_tolerances(tol.position, tol.rest_speed, **settings),
+                        f"{field}",
+                    )
                 ),
                 field=field,
                 model_field=model_field,

@@ -204,14 +204,31 @@ class BranchSwitchSpec(_Strict):
 
 
 class StallEscapeSpec(_Strict):
-    """The re-aim remedy for the spurious equilibria of the paper's potential."""
+    """The re-aim remedy for the spurious equilibria of the paper's potential.
 
-    velocity_threshold: float = 1e-3
-    abeam_threshold: float = 0.05
-    aligned_threshold: float = 0.999
-    rate_threshold: float = 0.05
-    min_distance: float = 0.02
-    weight: Gain = 1.0
+    Its stall test follows the run's tolerances unless set here: a rest
+    counts as a stall when ‖ν‖ < ``velocity_threshold`` (default
+    ``tolerances.rest_speed``) and ‖s - s*‖ > ``min_distance`` (default half
+    of ``tolerances.position``, and never at or above it).
+    """
+
+    velocity_threshold: float | None = Field(
+        None, gt=0, description="‖ν‖ below which the robot is at rest (null: tolerances.rest_speed)"
+    )
+    abeam_threshold: float = Field(
+        0.05, gt=0, description="|cos| between heading and g below which the robot is abeam"
+    )
+    aligned_threshold: float = Field(0.999, description="|cos| above which re-aiming may end")
+    rate_threshold: float = Field(
+        0.05, gt=0, description="‖ṙ‖ below which re-aiming may end [rad/s]"
+    )
+    min_distance: float | None = Field(
+        None,
+        gt=0,
+        description="‖s - s*‖ above which a rest is a stall [m] "
+        "(null: half of tolerances.position; must be below it)",
+    )
+    weight: Gain = Field(1.0, description="Q_a of the re-aim potential [p, p]")
 
 
 class PcdControllerSpec(DampingMixin):
@@ -231,7 +248,11 @@ class PcdControllerSpec(DampingMixin):
     J_s: Gain | None = None
     J_r: Gain | None = None
     switch: BranchSwitchSpec = Field(default_factory=BranchSwitchSpec)
-    stall_escape: StallEscapeSpec | bool = False
+    stall_escape: StallEscapeSpec | bool = Field(
+        True,
+        description="re-aim at a stall abeam of the goal (true: default settings; "
+        "false: the paper's law as published)",
+    )
 
 
 class PbscSwitchingSpec(_Strict):
