@@ -88,18 +88,29 @@ def figure(q0: np.ndarray, plain: list[dict], remedied: list[dict], rho_c: float
 
     colours = {"converged": "tab:green", "stalled": "tab:red", "unfinished": "tab:orange"}
     fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharey=True)
-    for ax, runs, title in ((axes[0], plain, "plain law (paper)"), (axes[1], remedied, "stall_escape (default)")):
+    for ax, runs, title in (
+        (axes[0], plain, "plain law (paper)"),
+        (axes[1], remedied, "stall_escape (default)"),
+    ):
         counts = Counter(r["status"] for r in runs)
         for status, colour in colours.items():
             pick = np.array([r["status"] == status for r in runs])
             if pick.any():
                 q = q0[pick]
                 ax.quiver(
-                    q[:, 0], q[:, 1], np.cos(q[:, 2]), np.sin(q[:, 2]),
-                    color=colour, angles="xy", scale=40, width=0.003,
+                    q[:, 0],
+                    q[:, 1],
+                    np.cos(q[:, 2]),
+                    np.sin(q[:, 2]),
+                    color=colour,
+                    angles="xy",
+                    scale=40,
+                    width=0.003,
                     label=f"{status} ({counts[status]})",
                 )
-        circle = plt.Circle(GOAL, rho_c, fill=False, ls="--", color="k", label=f"ρ_c = {rho_c:.2f} m")
+        circle = plt.Circle(
+            GOAL, rho_c, fill=False, ls="--", color="k", label=f"ρ_c = {rho_c:.2f} m"
+        )
         ax.add_patch(circle)
         ax.plot(*GOAL, "k*", ms=12)
         ax.set_title(title)
@@ -150,7 +161,8 @@ def main() -> None:
             "stalled_start_distance_max": float(distance[stalled].max()) if stalled.any() else None,
             "stalled_final_error_max": (
                 float(max(r["position_error"] for r, s in zip(runs[remedy], stalled) if s))
-                if stalled.any() else None
+                if stalled.any()
+                else None
             ),
             "stalled_within_rho_c": int(np.sum(stalled & (distance < rho_c))),
             "starts_within_rho_c": int(np.sum(distance < rho_c)),

@@ -36,6 +36,8 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays[f"{name}/matching_residual"] = log.matching_residual
         if log.z is not None:
             arrays[f"{name}/z"] = log.z
+        if log.saturated is not None:
+            arrays[f"{name}/saturated"] = log.saturated
     if result.avoidance is not None:
         arrays["avoidance/min_distance"] = result.avoidance.min_distance
         arrays["avoidance/safety_margin"] = np.array(result.avoidance.safety_margin)

@@ -40,6 +40,7 @@ from ..models import (
     PcdModel,
     PinocchioModel,
 )
+from ..models.actuator_limits import ActuatorLimits
 from ..models.cart_pendulum import CartPendulumModel, CartPendulumParameters
 from ..models.point_mass import PointMassModel
 from ..models.pvtol import PvtolModel, PvtolParameters
@@ -510,6 +511,79 @@ def _check_mass_matrix(model: PinocchioModel, q0: Any, field: str) -> None:
     )
 
 
+def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | None:
+    """(effort [m], velocity [m]) the URDF declares for the model's inputs, or None.
+
+    A fixed-base URDF robot: its joints' limits (after locking), in input
+    order. A differential wheeled base: its wheel joints' limits, in input
+    order (right, left). Zero or missing values are no limit (URDF uses 0
+    for "not given"). Other models declare none.
+    """
+    if isinstance(model, PinocchioModel):
+        effort = np.array(model.pin_model.effortLimit, dtype=float)
+        velocity = np.array(model.pin_model.velocityLimit, dtype=float)
+    elif isinstance(model, UrdfWheeledModel) and model.actuation == "differential":
+        from lxml import etree
+
+        tree = etree.parse(str(model.urdf_source), etree.XMLParser(remove_comments=True))
+        values = []
+        for joint in reversed(spec.wheels):  # inputs are (tau_right, tau_left)
+            found = tree.xpath(f"//joint[@name='{joint}']/limit")
+            limit = found[0] if found else None
+            values.append(
+                [
+                    float(limit.get(key, 0.0)) if limit is not None else 0.0
+                    for key in ("effort", "velocity")
+                ]
+            )
+        effort, velocity = np.array(values).T
+    else:
+        return None
+    effort = np.where(effort > 0.0, effort, np.inf)
+    velocity = np.where((velocity > 0.0) & np.isfinite(effort), velocity, np.inf)
+    if not np.any(np.isfinite(effort)):
+        return None
+    return effort, velocity
+
+
+def _build_limits(spec: Any, model: ConstrainedModel, field: str) -> ActuatorLimits | None:
+    """The agent's actuator limits from ``model.limits`` and the URDF (schema LimitsSpec)."""
+    given = spec.limits
+    if given is False:
+        return None
+    declared = _declared_limits(model, spec)
+    if given is True:
+        if declared is None:
+            return None
+        return _scoped(lambda: ActuatorLimits(*declared, source="urdf"), f"{field}.limits")
+    m = model.m
+    values = {}
+    for key, default in zip(("effort", "velocity"), declared or (None, None), strict=True):
+        value = getattr(given, key)
+        if value is None:
+            values[key] = np.full(m, np.inf) if default is None else default
+            continue
+        vector = np.atleast_1d(np.asarray(value, dtype=float))
+        if vector.size == 1:
+            vector = np.full(m, float(vector[0]))
+        if vector.size != m:
+            raise ConfigurationError(
+                f"{field}.limits.{key}",
+                f"{vector.size} values for {m} inputs",
+                f"give one value, or one per input ({', '.join(model.input_names)})",
+            )
+        values[key] = vector
+    source = "yaml" if declared is None else "yaml+urdf"
+    if not np.any(np.isfinite(values["effort"])) and not np.any(np.isfinite(values["velocity"])):
+        return None
+    return _scoped(
+        lambda: ActuatorLimits(
+            values["effort"], values["velocity"], knee=given.knee, source=source
+        ),
+        field,
+    )
+
+
 def _build_agent(
     spec: AgentSpec, field: str, base_dir: Path, tolerances: TolerancesSpec | None = None
 ) -> Agent:
@@ -532,6 +606,7 @@ def _build_agent(
             _PendingTeamLaw(spec, field),
             np.asarray(spec.initial.q),
             np.asarray(nu0),
+            _build_limits(spec.model, model, f"{field}.model"),
         )
     try:
         controller = build_controller(
@@ -556,8 +631,11 @@ def _build_agent(
             raise ConfigurationError(f"{field}.initial.q", problem, "start inside the domain")
     n_nu = model.n - model.k
     nu0 = spec.initial.nu if spec.initial.nu is not None else np.zeros(n_nu)
+    actuators = _build_limits(spec.model, model, f"{field}.model")
     try:
-        return Agent(spec.name, model, controller, np.asarray(spec.initial.q), np.asarray(nu0))
+        return Agent(
+            spec.name, model, controller, np.asarray(spec.initial.q), np.asarray(nu0), actuators
+        )
     except ConfigurationError as error:
         problem = error.problem
         which = "q" if error.field.endswith(".q") else "nu"
@@ -666,7 +744,9 @@ def build_controller(
                     None
                     if escape is False
                     else _scoped(
-                        lambda: StallEscape.for_tolerances(tol.position, tol.rest_speed, **settings),
+                        lambda: StallEscape.for_tolerances(
+                            tol.position, tol.rest_speed, **settings
+                        ),
                         f"{field}",
                     )
                 ),

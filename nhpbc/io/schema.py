@@ -43,8 +43,39 @@ class _Strict(BaseModel):
 
 # -- models ------------------------------------------------------------------
 
+PositiveNumber = Annotated[float, Field(gt=0)]
 
-class DifferentialDriveSpec(_Strict):
+
+class LimitsSpec(_Strict):
+    """Actuator limits, one entry per input (a scalar: the same for every input).
+
+    A key left out (null) takes the URDF's value where the model is built
+    from URDF and declares it (``<limit effort velocity>`` of the actuated
+    joints), and is no limit otherwise.
+    """
+
+    effort: PositiveNumber | list[PositiveNumber] | None = Field(
+        None, description="|τ_i| ≤ effort_i [N m or N] (null: the URDF's, or none)"
+    )
+    velocity: PositiveNumber | list[PositiveNumber] | None = Field(
+        None,
+        description="limit on the actuator's rate (F̃ᵀν)_i [rad/s or m/s], enforced by "
+        "derating the motoring torque (null: the URDF's, or none); needs an effort limit",
+    )
+    knee: float = Field(
+        0.9, gt=0, lt=1, description="fraction of the velocity limit where derating starts"
+    )
+
+
+class _LimitedModel(_Strict):
+    limits: LimitsSpec | bool = Field(
+        True,
+        description="actuator limits: true = the URDF's if it declares them (none otherwise), "
+        "false = none (the law's τ applied as it is), or a mapping of effort/velocity",
+    )
+
+
+class DifferentialDriveSpec(_LimitedModel):
     """A differential-drive robot (docs/theory.md §3); inputs are wheel torques."""
 
     type: Literal["differential_drive"]
@@ -58,7 +89,7 @@ class DifferentialDriveSpec(_Strict):
     half_track: float = Field(0.2, description="half the wheel separation b [m]")
 
 
-class KnifeEdgeSpec(_Strict):
+class KnifeEdgeSpec(_LimitedModel):
     """A knife edge (docs/theory.md §3); inputs are the blade force and the steering torque."""
 
     type: Literal["knife_edge"]
@@ -75,7 +106,7 @@ class WorldSpec(_Strict):
     yaw: float = Field(0.0, description="rotation about the world z axis [rad]")
 
 
-class UrdfModelSpec(_Strict):
+class UrdfModelSpec(_LimitedModel):
     """A fully actuated fixed-base robot from URDF (Pinocchio)."""
 
     type: Literal["urdf"]
@@ -119,7 +150,7 @@ class WheeledOverridesSpec(_Strict):
     half_track: float | None = Field(None, gt=0)
 
 
-class PvtolSpec(_Strict):
+class PvtolSpec(_LimitedModel):
     """The normalised PVTOL aircraft (THEORY §7); its URDF is for display only."""
 
     type: Literal["pvtol"]
@@ -127,7 +158,7 @@ class PvtolSpec(_Strict):
     epsilon: float = Field(0.1, gt=0, description="coupling ε (scaled units)")
 
 
-class CartPendulumSpec(_Strict):
+class CartPendulumSpec(_LimitedModel):
     """The feedback-linearised cart–pendulum (THEORY §10); urdf/cart_pendulum for display."""
 
     type: Literal["cart_pendulum"]
@@ -135,7 +166,7 @@ class CartPendulumSpec(_Strict):
     gravity: float = Field(9.81, gt=0)
 
 
-class PointMassSpec(_Strict):
+class PointMassSpec(_LimitedModel):
     """A point mass in R^dim with a force on every axis (a team leader)."""
 
     type: Literal["point_mass"]
@@ -143,7 +174,7 @@ class PointMassSpec(_Strict):
     dim: int = Field(1, ge=1, le=limits.MAX_DIM, description="number of axes")
 
 
-class UrdfWheeledSpec(_Strict):
+class UrdfWheeledSpec(_LimitedModel):
     """A wheeled base from URDF: inertia from Pinocchio, constraints declared here."""
 
     type: Literal["urdf_wheeled"]

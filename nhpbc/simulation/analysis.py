@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..linalg import mtv
 from .result import AgentLog, SimulationResult
 from .simulator import Agent
 
@@ -149,6 +150,8 @@ def summarize_agent(
     entry["Hd_max_increase"] = (
         max_rise_within_segments(log.H_d, log.segment) if finite_hd.any() else None
     )
+    if agent.limits is not None and log.saturated is not None:
+        entry["actuator_limits"] = _limits_summary(agent, log, t)
     entry["constraint_residual_max"] = float(np.max(log.constraint_residual))
     finite_matching = log.matching_residual[np.isfinite(log.matching_residual)]
     entry["matching_residual_max"] = (
@@ -204,6 +207,29 @@ def summarize_agent(
             "field of the agents named balance",
         }
     return entry
+
+
+def _limits_summary(agent: Agent, log: AgentLog, t: Array) -> dict[str, Any]:
+    """The actuator limits, how long they acted and the largest speeds and efforts reached.
+
+    ``time_at_saturation`` counts each logged sample at which a limit changed
+    the law's τ for the interval up to the next sample (log resolution) [s].
+    """
+    assert agent.limits is not None and log.saturated is not None
+    steps = np.diff(t)
+    saturated = np.asarray(log.saturated, dtype=bool)
+    seconds = float(np.sum(steps[saturated[:-1]])) if steps.size else 0.0
+    state = agent.model.reduce(log.q, log.p_t)
+    F_t = np.broadcast_to(state.F_t, (len(t),) + np.shape(state.F_t)[-2:])  # F̃ may be constant
+    speeds = np.abs(mtv(F_t, log.nu))
+    duration = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    return {
+        **agent.limits.summary(),
+        "time_at_saturation": seconds,
+        "fraction_at_saturation": seconds / duration if duration > 0.0 else 0.0,
+        "max_abs_tau": np.max(np.abs(log.tau), axis=0).tolist(),
+        "max_actuator_speed": np.max(speeds, axis=0).tolist(),
+    }
 
 
 def _diagnose_stall(agent: Agent, q: Array) -> dict[str, Any]:

@@ -31,6 +31,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..linalg import mtv
+from ..models.actuator_limits import Saturated, saturate
+
 Array = npt.NDArray[np.float64]
 
 
@@ -66,6 +69,17 @@ class AgentGroup(ABC):
         # Gather/scatter indices into the team vector: q, then p̃, per member.
         self.index_q = start + np.arange(self.n)
         self.index_p = start + self.n + np.arange(self.r)
+        # Actuator limits of the members [N, m] (inf: none), applied by saturate.
+        limits = [getattr(agent, "limits", None) for agent in self.agents]
+        none = np.full(self.m, np.inf)
+        self.effort = np.array([none if lim is None else lim.effort for lim in limits])
+        self.velocity = np.array([none if lim is None else lim.velocity for lim in limits])
+        self.knee = np.array([[0.9 if lim is None else lim.knee] for lim in limits])
+        self.limited = any(lim is not None for lim in limits)
+
+    def effort_limited(self, j: int) -> bool:
+        """Member ``j`` has actuator limits (its log gets a saturation column)."""
+        return bool(np.any(np.isfinite(self.effort[j])))
 
     @property
     def names(self) -> list[str]:
@@ -96,6 +110,28 @@ class AgentGroup(ABC):
     @abstractmethod
     def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
         """(q̇ [N, n], ṗ̃ [N, r]) under the inputs ``tau`` [N, m]."""
+
+    def actuator_speeds(self, state: Any) -> Array:
+        """Y = F̃ᵀ ν of every member [N, m]: the rates of the actuated joints."""
+        _, nu = self.velocities(state)
+        F_t = np.broadcast_to(state.F_t, (len(self), self.r, self.m))  # F̃ may be constant
+        return mtv(F_t, nu)  # type: ignore[no-any-return]
+
+    def saturate(self, state: Any, tau: Array) -> Saturated:
+        """What the members' actuators deliver for the commanded ``tau`` [N, m].
+
+        Every member's τ is clipped to its speed-dependent interval
+        (:mod:`nhpbc.models.actuator_limits`), all members at once; members
+        without limits keep their τ.
+        """
+        if not self.limited:
+            return Saturated(tau, np.zeros(len(self), dtype=bool))
+        y = self.actuator_speeds(state)
+        return saturate(tau, y, self.effort, self.velocity, self.knee)
+
+    def applied_inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Saturated:
+        """The law's τ [N, m] (:meth:`inputs`) as the actuators deliver it (:meth:`saturate`)."""
+        return self.saturate(state, np.asarray(self.inputs(state, modes, z, t), dtype=float))
 
     def attach_avoidance(self, avoidance: Any) -> None:
         """Read the sensed repulsion; by default no member may react (they stay obstacles).

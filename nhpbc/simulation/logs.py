@@ -50,6 +50,7 @@ class Recorder:
                     "residual": np.empty((rows, count)),
                     "matching": np.empty((rows, count)),
                     "z": np.empty((rows, count, dim)) if group.cooperative and dim else None,
+                    "saturated": np.zeros((rows, count), dtype=bool),
                 }
             )
         graph = team.graph
@@ -83,15 +84,22 @@ class Recorder:
         modes: list[Any],
         segments: list[npt.NDArray[np.int64]],
         z: Array | None,
+        bound: list[Any] | None = None,
     ) -> None:
-        """Write one log sample (τ as applied; energies after the law at this state)."""
+        """Write one log sample (τ as applied; energies after the law at this state).
+
+        ``bound``: per group, which members' actuators limited their τ [N].
+        """
         row = self.row
         self.t[row] = t
-        for group, block, state, tau, mode, segment in zip(
-            self.groups, self.blocks, states, taus, modes, segments, strict=True
+        bound = bound if bound is not None else [None] * len(self.groups)
+        for group, block, state, tau, mode, segment, limited in zip(
+            self.groups, self.blocks, states, taus, modes, segments, bound, strict=True
         ):
             if state is None:
                 continue  # written by record_rows
+            if limited is not None:
+                block["saturated"][row] = limited
             block["q"][row] = group.positions(state)
             qdot, nu = group.velocities(state)
             block["nu"][row] = nu
@@ -154,6 +162,7 @@ class Recorder:
                     block["residual"][:rows, j],
                     block["matching"][:rows, j],
                     None if block["z"] is None else block["z"][:rows, j],
+                    block["saturated"][:rows, j].copy() if group.effort_limited(j) else None,
                 )
         logs = {agent.name: logs[agent.name] for agent in team.agents}  # team order
         team_entry = None
@@ -248,6 +257,7 @@ def _rows_at_once(
         state = batch.evaluate(X)
         tau = np.asarray(batch.inputs(state, modes, None, 0.0))
         H_d, V_d = batch.energies(state, modes)
+        applied = batch.saturate(state, tau)
     except Exception:  # noqa: BLE001 - a law written for one agent at a time: row by row
         return None
     for row in (0, rows - 1):
@@ -262,7 +272,8 @@ def _rows_at_once(
         "nu": nu,
         "p_t": batch.reduced_momenta(state),
         "p": batch.momenta(state),
-        "tau": tau,
+        "tau": applied.tau,
+        "saturated": applied.bound,
         "H_d": H_d,
         "V_d": V_d,
         "branch": batch.branch_codes(modes),
@@ -310,10 +321,12 @@ def record_continuous(team: Team, run: ContinuousRun) -> SimulationResult:
         )
         if avoidance is not None:
             team.sense_groups(groups, states, sample.t, margin)  # type: ignore[arg-type]
-        taus = [
-            None if state is None else group.inputs(state, sample.modes[g], z, sample.t)
+        applied = [
+            None if state is None else group.applied_inputs(state, sample.modes[g], z, sample.t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
-        recorder.record(sample.t, states, taus, sample.modes, sample.segments, z)
+        taus = [None if a is None else a.tau for a in applied]
+        bound = [None if a is None else a.bound for a in applied]
+        recorder.record(sample.t, states, taus, sample.modes, sample.segments, z, bound)
     recorder.t[:] = [sample.t for sample in samples]
     return recorder.result(run.events)

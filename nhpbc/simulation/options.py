@@ -17,6 +17,7 @@ import numpy.typing as npt
 from ..checks import as_vector, check_positive
 from ..controllers.controller import Controller
 from ..exceptions import ConfigurationError
+from ..models.actuator_limits import ActuatorLimits
 from ..models.model import ConstrainedModel
 
 Array = npt.NDArray[np.float64]
@@ -51,6 +52,8 @@ class Agent:
         controller: the law (``controller.model`` should be ``model``).
         q0: initial configuration [n].
         nu0: initial reduced velocities ν [n - k].
+        limits: the actuators' effort and velocity limits (None: the law's
+            τ is applied as it is).
     """
 
     name: str
@@ -58,10 +61,17 @@ class Agent:
     controller: Controller
     q0: Array
     nu0: Array
+    limits: ActuatorLimits | None = None
 
     def __post_init__(self) -> None:
         self.q0 = as_vector(self.q0, self.model.n, f"{self.name}.initial.q")
         self.nu0 = as_vector(self.nu0, self.model.n - self.model.k, f"{self.name}.initial.nu")
+        if self.limits is not None and self.limits.size != self.model.m:
+            raise ConfigurationError(
+                f"{self.name}.limits",
+                f"{self.limits.size} limits for {self.model.m} inputs",
+                f"give one effort and one velocity per input ({', '.join(self.model.input_names)})",
+            )
 
 
 @dataclass(frozen=True)

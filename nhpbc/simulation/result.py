@@ -39,6 +39,8 @@ class AgentLog:
         matching_residual: largest |residual| of the kinetic and potential
             matching conditions [N]; NaN when F̃ is square (nothing to match).
         z: cooperative variable [N, ℓ] of a team agent, else None.
+        saturated: at each sample, whether an actuator limit changed the
+            law's τ [N] (None: the agent has no limits).
     """
 
     q: Array
@@ -53,6 +55,7 @@ class AgentLog:
     constraint_residual: Array
     matching_residual: Array
     z: Array | None = None
+    saturated: npt.NDArray[np.bool_] | None = None
 
 
 @dataclass

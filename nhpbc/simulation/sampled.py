@@ -62,12 +62,13 @@ def run_sampled(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
-        taus = [
-            group.inputs(state, modes[g], z, t)
+        applied = [
+            group.applied_inputs(state, modes[g], z, t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
+        taus = [a.tau for a in applied]
         if logged:
-            recorder.record(t, states, taus, modes, segments, z)
+            recorder.record(t, states, taus, modes, segments, z, [a.bound for a in applied])
         if step == steps:
             break
         x = team.rk4(groups, x, states, taus, h, options.substeps)

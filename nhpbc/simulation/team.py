@@ -202,7 +202,9 @@ class Team:
     def inputs(
         self, groups: list[AgentGroup], states: list[Any], modes: list[Any], t: float
     ) -> list[Array]:
-        """τ of every group at its state: team members read their neighbours' z only.
+        """τ as applied, of every group at its state: team members read their neighbours' z only.
+
+        The law's τ is clipped to the actuators' limits (:meth:`AgentGroup.saturate`).
 
         With avoidance the distances are sensed first (not a point of the
         trajectory: no closest approach is kept).
@@ -211,7 +213,7 @@ class Team:
         if self.avoidance is not None:
             self.sense_groups(groups, states, None, 0.0)
         return [
-            group.inputs(state, modes[g], z, t)
+            group.applied_inputs(state, modes[g], z, t).tau
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
 
