@@ -7,6 +7,9 @@
 # robot, so that its closed loop is the same ODE (M_d = M_t = diag(m, I0)):
 #   Q_s = 4.892 m,  B_s = 4.588 m,  Q_r = 0.01922 I0 / m^2,  B_w = 1.974 I0.
 # tests/test_urdf_wheeled.py checks that both runs give the same trajectory.
+# To stay the paper's run, the URDF's actuator limits (2 N m, 20 rad/s per
+# wheel) are off and so is the stall remedy: with the limits on, the wheels
+# run at their 20 rad/s limit and the robot is still 'unfinished' at 20 s.
 name: diff_drive_urdf
 description: the paper's proposed law on the differential drive built from URDF
 duration: 20.0
@@ -21,6 +24,7 @@ agents:
         split: {s: [x, y], r: [theta]}
         A_s: [["sin(theta)"], ["-cos(theta)"]]
       actuation: differential
+      limits: false  # the paper's run: no actuator limits (the URDF declares them)
     initial: {q: [1.0, 1.0, 0.0], nu: [0.0, 0.0]}
     controller:
       type: pcd_ida_pbc
@@ -28,3 +32,4 @@ agents:
       Q_s: 24.46
       Q_r: 1.0714253066666663e-4
       reduced_damping: [22.94, 0.27510322]
+      stall_escape: false  # the paper's law as published

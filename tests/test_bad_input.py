@@ -276,6 +276,48 @@ CASES = [
         id="unknown-stall-escape-key",
     ),
     pytest.param(
+        _set(_controller, stall_escape={"min_distance": 0.02}),
+        "agents[0].controller.stall_escape.min_distance",
+        ["not below tolerances.position", "for ever"],
+        id="stall-escape-dead-band",
+    ),
+    pytest.param(
+        _set(_controller, stall_escape={"min_distance": -0.001}),
+        "agents[0].controller.stall_escape.min_distance",
+        [],
+        id="stall-escape-negative-distance",
+    ),
+    pytest.param(
+        _set(_model, limits={"effort": -1.0}),
+        "agents[0].model.limits.effort",
+        ["positive"],
+        id="limits-negative-effort",
+    ),
+    pytest.param(
+        _set(_model, limits={"effort": [1.0, 2.0, 3.0]}),
+        "agents[0].model.limits.effort",
+        ["3 values for 2 inputs", "tau_right, tau_left"],
+        id="limits-wrong-length",
+    ),
+    pytest.param(
+        _set(_model, limits={"effort": "strong"}),
+        "agents[0].model.limits.effort",
+        ["got 'strong'"],
+        id="limits-not-a-number",
+    ),
+    pytest.param(
+        _set(_model, limits={"velocity": [5.0, 5.0]}),
+        "agents[0].model.limits.velocity",
+        ["needs an effort limit"],
+        id="limits-velocity-without-effort",
+    ),
+    pytest.param(
+        _set(_model, limits={"effort": 1.0, "torque": 1.0}),
+        "agents[0].model.limits.torque",
+        ["unknown key"],
+        id="limits-unknown-key",
+    ),
+    pytest.param(
         _drop(lambda d: d["agents"][0]["initial"], "q"),
         "agents[0].initial.q",
         ["required key is missing"],

@@ -76,6 +76,21 @@ HORIZONS: dict[str, float | None] = {
     "valk2018_pendulums": 20.0,  # of 60 s, ~5 s
 }
 DEFAULT_HORIZON = 1.0
+#: Scenarios whose run changed by design after the reference was frozen; nhpbc
+#: runs them with that change undone (here: ``model.limits: false``), so the
+#: comparison still checks the law and the simulator the reference had. The
+#: change itself is tested where it is made (tests/test_actuator_limits.py).
+DESIGN_CHANGES: dict[str, str] = {
+    # Actuator limits on by default (issue 13, item 5): the URDF's effort and
+    # velocity limits bind in these runs (measured at their full horizons:
+    # arm3 0.26 s at saturation; the crowds saturate most of their first seconds).
+    "arm3_reach": "arm3's URDF limits (50 N m, 2 rad/s on joint 1) bind for 0.26 s",
+    "paper_heterogeneous": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
+    "swap_8_ddr": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
+    "swarm_100_ddr": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
+}
+#: trajectory.npz keys that only nhpbc writes (features the reference predates).
+NEW_ARRAY_KEYS = ("saturated",)
 FULL = os.environ.get("NHPBC_FULL_REFERENCE") == "1"
 
 SCENARIOS = adapters.scenario_names()
@@ -136,6 +151,11 @@ def compare_full(name: str, ref: Any, new: Any, ref_summary: dict, new_summary: 
     # Everything else nhpbc run writes to trajectory.npz (p, residuals, z,
     # team and avoidance series).
     ref_arrays, new_arrays = REFERENCE.trajectory_arrays(ref), NEW.trajectory_arrays(new)
+    new_arrays = {
+        key: value
+        for key, value in new_arrays.items()
+        if key.rsplit("/", 1)[-1] not in NEW_ARRAY_KEYS
+    }
     if set(ref_arrays) != set(new_arrays):
         problems.append(
             f"{name}: trajectory.npz keys differ: only in nhpbc "
@@ -225,6 +245,7 @@ def compare_crowd(name: str, ref: Any, new: Any, ref_summary: dict, new_summary:
 
 def test_every_listed_horizon_names_a_shipped_scenario():
     assert sorted(set(HORIZONS) - set(SCENARIOS)) == []
+    assert sorted(set(DESIGN_CHANGES) - set(SCENARIOS)) == []
     assert CROWD_SCENARIOS <= set(SCENARIOS)
 
 
@@ -238,7 +259,10 @@ def test_run_matches_reference(name):
         data = adapters.reference_data(data)
 
     start = time.perf_counter()
-    ref_scenario, new_scenario = adapters.load_pair(data)
+    if name in DESIGN_CHANGES:
+        ref_scenario, new_scenario = adapters.load_pair_as_reference(data)
+    else:
+        ref_scenario, new_scenario = adapters.load_pair(data)
     loaded = time.perf_counter()
     ref = REFERENCE.simulate(ref_scenario)
     ref_done = time.perf_counter()

@@ -114,9 +114,7 @@ class StallEscape:
             )
 
     @classmethod
-    def for_tolerances(
-        cls, position: float, rest_speed: float, **settings: object
-    ) -> StallEscape:
+    def for_tolerances(cls, position: float, rest_speed: float, **settings: object) -> StallEscape:
         """The remedy whose stall test agrees with the tolerances of a run.
 
         ``min_distance`` defaults to half the position tolerance [m] and

@@ -43,8 +43,6 @@ class _Strict(BaseModel):
 
 # -- models ------------------------------------------------------------------
 
-PositiveNumber = Annotated[float, Field(gt=0)]
-
 
 class LimitsSpec(_Strict):
     """Actuator limits, one entry per input (a scalar: the same for every input).
@@ -54,10 +52,10 @@ class LimitsSpec(_Strict):
     joints), and is no limit otherwise.
     """
 
-    effort: PositiveNumber | list[PositiveNumber] | None = Field(
+    effort: float | list[float] | None = Field(
         None, description="|τ_i| ≤ effort_i [N m or N] (null: the URDF's, or none)"
     )
-    velocity: PositiveNumber | list[PositiveNumber] | None = Field(
+    velocity: float | list[float] | None = Field(
         None,
         description="limit on the actuator's rate (F̃ᵀν)_i [rad/s or m/s], enforced by "
         "derating the motoring torque (null: the URDF's, or none); needs an effort limit",

@@ -105,6 +105,7 @@ _UNION_MEMBERS = {
     "list[list[float]]": "a list of rows (the full matrix)",
     "bool": "true/false",
     "StallEscapeSpec": "a mapping of its settings",
+    "LimitsSpec": "a mapping of effort, velocity and knee",
 }
 
 

@@ -115,9 +115,34 @@ def scenario_data(name: str) -> dict[str, Any]:
     return data
 
 
+#: Keys the reference predates, removed from its copy of a scenario: with
+#: them left out the reference does what ``nhpbc`` does with them off
+#: (``model.limits: false``: no actuator limits).
+NEW_MODEL_KEYS = ("limits",)
+
+
+def strip_new_keys(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` without the keys of NEW_MODEL_KEYS in any agent's model."""
+    data = copy.deepcopy(data)
+    for agent in data.get("agents") or []:
+        model = agent.get("model") if isinstance(agent, dict) else None
+        if isinstance(model, dict):
+            for key in NEW_MODEL_KEYS:
+                model.pop(key, None)
+    return data
+
+
+def without_limits(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with every agent's actuator limits off (``model.limits: false``)."""
+    data = copy.deepcopy(data)
+    for agent in data.get("agents") or []:
+        agent["model"] = {**agent["model"], "limits": False}
+    return data
+
+
 def reference_data(data: dict[str, Any]) -> dict[str, Any]:
     """``data`` for the reference: every agent on its own (``integrator.batch: never``)."""
-    data = copy.deepcopy(data)
+    data = strip_new_keys(data)
     integrator = dict(data.get("integrator") or {})
     integrator["batch"] = "never"
     data["integrator"] = integrator
@@ -127,6 +152,11 @@ def reference_data(data: dict[str, Any]) -> dict[str, Any]:
 def load_pair(data: dict[str, Any]) -> tuple[Any, Any]:
     """(reference scenario on its per-agent path, nhpbc scenario as given)."""
     return REFERENCE.load(reference_data(data)), NEW.load(data)
+
+
+def load_pair_as_reference(data: dict[str, Any]) -> tuple[Any, Any]:
+    """Like :func:`load_pair`, with nhpbc's actuator limits off (the reference has none)."""
+    return REFERENCE.load(reference_data(data)), NEW.load(without_limits(data))
 
 
 def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[Any, Any, Any, Any]:
