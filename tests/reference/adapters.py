@@ -140,6 +140,23 @@ def without_limits(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+def with_reference_defaults(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` that states the reference's defaults where nhpbc's changed.
+
+    By design (issue 13) nhpbc's ``pcd_ida_pbc`` re-aims at stalls unless told
+    otherwise and its models apply the URDF's actuator limits; the reference
+    did neither. Stating ``stall_escape: false`` and ``model.limits: false``
+    where the scenario is silent makes nhpbc build what the reference builds,
+    so a comparison still checks the law and the model the reference had.
+    """
+    data = without_limits(data)
+    for agent in data.get("agents") or []:
+        law = agent.get("controller")
+        if isinstance(law, dict) and law.get("type") == "pcd_ida_pbc":
+            agent["controller"] = {**law, "stall_escape": law.get("stall_escape", False)}
+    return data
+
+
 def reference_data(data: dict[str, Any]) -> dict[str, Any]:
     """``data`` for the reference: every agent on its own (``integrator.batch: never``)."""
     data = strip_new_keys(data)
@@ -164,12 +181,15 @@ def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[A
 
     Both are built from the same shipped scenario; ``drop`` removes top-level
     keys from its dict first (e.g. ``avoidance``, whose repulsion is sensed by
-    the simulator, not by a lone law).
+    the simulator, not by a lone law). nhpbc gets the reference's defaults stated
+    where its own changed (:func:`with_reference_defaults`).
     """
     data = scenario_data(scenario)
     for key in drop:
         data.pop(key, None)
-    ref_scenario, new_scenario = load_pair(data)
+    ref_scenario, new_scenario = REFERENCE.load(reference_data(data)), NEW.load(
+        with_reference_defaults(data)
+    )
     return (
         ref_scenario,
         new_scenario,
