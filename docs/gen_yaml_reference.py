@@ -74,6 +74,7 @@ EXPLAINED_IN = {
     "GoalSpec": "type-pcd_ida_pbc-the-proposed-law",
     "BranchSwitchSpec": "type-pcd_ida_pbc-the-proposed-law",
     "StallEscapeSpec": "type-pcd_ida_pbc-the-proposed-law",
+    "LimitsSpec": "models",
     "PbscControllerSpec": "type-pbsc-baseline-a-reconstruction",
     "PbscGoalSpec": "type-pbsc-baseline-a-reconstruction",
     "PbscSwitchingSpec": "type-pbsc-baseline-a-reconstruction",

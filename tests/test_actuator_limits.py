@@ -221,3 +221,24 @@ def test_velocity_without_effort_is_refused():
         scenario_from_dict(data, ROOT)
     with pytest.raises(ConfigurationError, match="positive"):
         ActuatorLimits(np.array([1.0, 0.0]), np.array([np.inf, np.inf]))
+
+
+def test_cli_run_reports_saturation(tmp_path):
+    """`nhpbc run`: actuator_limits in summary.json, the saturated column, the figure."""
+    import json
+
+    import yaml
+
+    from nhpbc.cli import main
+
+    data = _drive_data(True, duration=3.0)
+    data["agents"][0]["model"]["urdf"] = str(ROOT / "urdf/diff_drive/diff_drive.urdf")
+    path = tmp_path / "limited.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "-o", str(out), "--quiet"]) in (0, 1)
+    entry = json.loads((out / "summary.json").read_text(encoding="utf-8"))["agents"]["r"]
+    assert entry["actuator_limits"]["time_at_saturation"] > 0.5
+    assert entry["actuator_limits"]["effort"] == [2.0, 2.0]
+    assert np.load(out / "trajectory.npz")["r/saturated"].any()
+    assert (out / "figures" / "saturation.png").is_file()

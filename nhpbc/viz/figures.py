@@ -177,6 +177,8 @@ def draw_figures(
                 _time_series(arrays, meta, names, quantity, label, directory / f"{file}.{fmt}")
             )
         written.append(_energy(arrays, meta, names, directory / f"energy.{fmt}"))
+        if any(f"{name}/saturated" in arrays for name in names):
+            written.append(_saturation(arrays, names, directory / f"saturation.{fmt}"))
         if len(names) >= 2:
             written.append(_comparison(arrays, meta, names[:4], directory / f"comparison.{fmt}"))
         if "avoidance/min_distance" in arrays:
@@ -187,6 +189,30 @@ def draw_figures(
                 _trajectories_3d(arrays, meta, names, directory / f"trajectories_3d.{fmt}")
             )
     return written
+
+
+def _saturation(arrays, names, path: Path) -> Path:
+    """When the actuator limits changed the law's τ: one row per limited agent, over time."""
+    t = np.asarray(arrays["t"], dtype=float)
+    limited = [name for name in names if f"{name}/saturated" in arrays]
+    rows = np.array([np.asarray(arrays[f"{name}/saturated"], dtype=float) for name in limited])
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(6.4, 4.2), sharex=True, gridspec_kw={"height_ratios": [1, 2]}
+    )
+    top.step(t, rows.sum(axis=0), where="post", color=_color(0))
+    top.set_ylabel("agents limited")
+    edges = np.append(t, t[-1] + (t[-1] - t[-2] if t.size > 1 else 1.0))
+    bottom.pcolormesh(edges, np.arange(len(limited) + 1), rows, cmap="Greys", vmin=0, vmax=1)
+    if len(limited) <= 12:
+        bottom.set_yticks(np.arange(len(limited)) + 0.5, limited)
+    else:
+        bottom.set_ylabel("agent")
+    bottom.set_xlabel("t [s]")
+    top.set_title("actuator limits acting (dark: some input limited)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
