@@ -527,9 +527,10 @@ def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | No
 
         tree = etree.parse(str(model.urdf_source), etree.XMLParser(remove_comments=True))
         values = []
+        joints = {element.get("name"): element for element in tree.iter("joint")}
         for joint in reversed(spec.wheels):  # inputs are (tau_right, tau_left)
-            found = tree.xpath(f"//joint[@name='{joint}']/limit")
-            limit = found[0] if found else None
+            element = joints.get(joint)
+            limit = element.find("limit") if element is not None else None
             values.append(
                 [
                     float(limit.get(key, 0.0)) if limit is not None else 0.0
@@ -555,7 +556,7 @@ def _build_limits(spec: Any, model: ConstrainedModel, field: str) -> ActuatorLim
     if given is True:
         if declared is None:
             return None
-        return _scoped(lambda: ActuatorLimits(*declared, source="urdf"), f"{field}.limits")
+        return _scoped(lambda: ActuatorLimits(*declared, source="urdf"), field)
     m = model.m
     values = {}
     for key, default in zip(("effort", "velocity"), declared or (None, None), strict=True):
