@@ -28,6 +28,11 @@
 # and at 200 Hz 6/8, 5/8 and 6/8 converge for η 0.27, 0.30, 0.33
 # (docs/known_limits.md).
 #
+# The URDF's actuator limits (2 N m and 20 rad/s per wheel) apply by default
+# (docs/theory.md §12); measured with them: 4 of 8 converge within 60 s, the
+# limits acting 2.9-7.0 s per robot (scenarios/README.md). The numbers above
+# were measured before the limits were applied.
+#
 # Set avoidance.enabled to false to watch them collide (the run then fails:
 # status collided, exit 1).
 name: swap_8_ddr
