@@ -70,6 +70,7 @@ def run(q0: np.ndarray, remedy: bool, duration: float, rate: float) -> list[dict
         out.append(
             {
                 "q0": q.tolist(),
+                "final_q": entry["final_q"],
                 "status": entry["status"],
                 "position_error": entry["position_error"],
                 "settling_time": entry["settling_time"],
@@ -108,6 +109,9 @@ def figure(q0: np.ndarray, plain: list[dict], remedied: list[dict], rho_c: float
                     width=0.003,
                     label=f"{status} ({counts[status]})",
                 )
+        ends = np.array([r["final_q"] for r in runs if r["status"] == "stalled"])
+        if ends.size:
+            ax.plot(ends[:, 0], ends[:, 1], ".", color="k", ms=3, label="where stalls end")
         circle = plt.Circle(
             GOAL, rho_c, fill=False, ls="--", color="k", label=f"ρ_c = {rho_c:.2f} m"
         )
@@ -160,7 +164,7 @@ def main() -> None:
             "wall_time": wall,
             "stalled_start_distance_max": float(distance[stalled].max()) if stalled.any() else None,
             "stalled_final_error_max": (
-                float(max(r["position_error"] for r, s in zip(runs[remedy], stalled) if s))
+                float(max(r["position_error"] for r in runs[remedy] if r["status"] == "stalled"))
                 if stalled.any()
                 else None
             ),

@@ -85,6 +85,7 @@ DESIGN_CHANGES: dict[str, str] = {
     # velocity limits bind in these runs (measured at their full horizons:
     # arm3 0.26 s at saturation; the crowds saturate most of their first seconds).
     "arm3_reach": "arm3's URDF limits (50 N m, 2 rad/s on joint 1) bind for 0.26 s",
+    "arms_crossing": "arm3's URDF limits bind within the first 0.2 s (avoidance torques)",
     "paper_heterogeneous": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
     "swap_8_ddr": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
     "swarm_100_ddr": "the diff drives' URDF limits (2 N m, 20 rad/s) bind",
