@@ -525,7 +525,8 @@ def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | No
     elif isinstance(model, UrdfWheeledModel) and model.actuation == "differential":
         from lxml import etree
 
-        tree = etree.parse(str(model.urdf_source), etree.XMLParser(remove_comments=True))
+        source = str(getattr(model, "urdf_source", ""))
+        tree = etree.parse(source, etree.XMLParser(remove_comments=True))
         values = []
         joints = {element.get("name"): element for element in tree.iter("joint")}
         for joint in reversed(spec.wheels):  # inputs are (tau_right, tau_left)

@@ -162,7 +162,9 @@ class Recorder:
                     block["residual"][:rows, j],
                     block["matching"][:rows, j],
                     None if block["z"] is None else block["z"][:rows, j],
-                    block["saturated"][:rows, j].copy() if group.effort_limited(j) else None,
+                    np.array(block["saturated"][:rows, j], dtype=bool)
+                    if group.effort_limited(j)
+                    else None,
                 )
         logs = {agent.name: logs[agent.name] for agent in team.agents}  # team order
         team_entry = None
@@ -325,8 +327,8 @@ def record_continuous(team: Team, run: ContinuousRun) -> SimulationResult:
             None if state is None else group.applied_inputs(state, sample.modes[g], z, sample.t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
-        taus = [None if a is None else a.tau for a in applied]
-        bound = [None if a is None else a.bound for a in applied]
+        taus: list[Any] = [None if a is None else a.tau for a in applied]
+        bound: list[Any] = [None if a is None else a.bound for a in applied]
         recorder.record(sample.t, states, taus, sample.modes, sample.segments, z, bound)
     recorder.t[:] = [sample.t for sample in samples]
     return recorder.result(run.events)
