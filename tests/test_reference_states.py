@@ -61,7 +61,19 @@ class Case:
     follow: tuple[int, ...] = ()
     drop: tuple[str, ...] = ()
     reaim_after: int | None = None
+    #: Guard indices whose values changed by design since the reference was
+    #: frozen, with the reason; they are not compared (everything else is).
+    changed_guards: tuple[tuple[int, str], ...] = ()
 
+
+#: The stall remedy's guards after issue 13 (docs/theory.md §6.3): the stall
+#: test follows the tolerances and the gains (min_distance, stall speed), and
+#: the re-aim ends only once the storage of branch 1 has fallen below κ times
+#: its value at the stall. Tested in tests/test_stall_escape.py.
+REAIM_GUARDS = (
+    (1, "stall: min_distance from the tolerances, stall speed from the gains"),
+    (2, "aligned: the energy condition of the finiteness argument"),
+)
 
 WHEELED = (2.0, 2.0, np.pi)
 CASES = [
@@ -71,9 +83,26 @@ CASES = [
     Case("differential_drive_goal_r", "full_state", "robot", WHEELED, follow=(0,)),
     Case("urdf_wheeled", "diff_drive_urdf", "robot", WHEELED),
     # Knife edge with stall_escape: branch 1, re-aim (guard 1), back to 1 (guard 2).
-    Case("knife_edge_stall_escape", "knife_edge", "blade", WHEELED, (1, 2), reaim_after=0),
+    Case(
+        "knife_edge_stall_escape",
+        "knife_edge",
+        "blade",
+        WHEELED,
+        (1, 2),
+        reaim_after=0,
+        changed_guards=REAIM_GUARDS,
+    ),
     # PcdController with stall_escape on a URDF robot (its avoidance left out).
-    Case("urdf_wheeled_stall_escape", "swap_8_ddr", "r0", WHEELED, (1,), ("avoidance",), 0),
+    Case(
+        "urdf_wheeled_stall_escape",
+        "swap_8_ddr",
+        "r0",
+        WHEELED,
+        (1,),
+        ("avoidance",),
+        0,
+        changed_guards=REAIM_GUARDS,
+    ),
     # Team PCD law: the leader and a member of the formation.
     Case("team_pcd_leader", "ddr_formation", "c", WHEELED),
     Case("team_pcd_member", "ddr_formation", "a1", WHEELED),
@@ -193,9 +222,15 @@ def test_agent_matches_reference_at_random_states(case: Case):
                 problems.append(
                     f"{where}, {label}: branch {new_out['branch']}, reference {ref_out['branch']}"
                 )
+            changed = [index for index, _ in case.changed_guards]
             for quantity in ("tau", "H_d", "V_d", "guards"):
+                ref_value, new_value = ref_out[quantity], new_out[quantity]
+                if quantity == "guards" and changed:
+                    keep = [i for i in range(np.size(ref_value)) if i not in changed]
+                    ref_value = np.asarray(ref_value)[keep]
+                    new_value = np.asarray(new_value)[keep]
                 message = array_difference(
-                    ref_out[quantity], new_out[quantity], tol, f"{where}, {label}: {quantity}"
+                    ref_value, new_value, tol, f"{where}, {label}: {quantity}"
                 )
                 if message:
                     problems.append(message)

@@ -108,3 +108,38 @@ def test_no_dead_band_between_min_distance_and_tolerance():
     assert entry["switches"][0]["guard"] == "stall"
     assert entry["status"] == "converged" and entry["position_error"] < 0.005
     assert np.isclose(result.t[-1], 20.0)
+
+
+def test_reaim_ends_only_once_the_storage_has_fallen():
+    """Guard `aligned` needs W ≤ κ W_s (docs/theory.md §6.3), both sides of it."""
+    from nhpbc import PcdController
+    from nhpbc.models import DifferentialDriveModel, DifferentialDriveParameters
+
+    model = DifferentialDriveModel(DifferentialDriveParameters(mass=1.0, inertia=1.0))
+    escape = StallEscape.for_tolerances(0.01, 1e-3)
+    law = PcdController(model, goal_s=[4.0, 4.0], stall_escape=escape, **GAINS)
+    gamma = GAINS["Q_r"] * GAINS["Q_s"] * (1 - escape.abeam_threshold**2)
+    kappa = (1 + gamma / 2) / (1 + gamma)
+    assert law._reaim_contraction == pytest.approx(kappa)
+    # The stall speed keeps the drift during a re-aim below γ d_min / 8.
+    B_s, M_s = GAINS["reduced_damping"][0], 1.0
+    assert law._stall_speed == pytest.approx(gamma * B_s * escape.min_distance / (8 * M_s))
+    stalled = model.reduce(np.array([4.0, 3.0, 0.0]), np.zeros(2))  # abeam, at rest, 1 m away
+    mode = law.initial_mode(0.0, stalled)
+    assert law.compute_guards(0.0, stalled, mode)[1] > 0
+    reaim = law.transition(0.0, stalled, mode, 1)
+    W_s = float(reaim.level)
+    assert W_s == pytest.approx(0.5 * GAINS["Q_s"] * 1.0 * (1 + GAINS["Q_r"] * GAINS["Q_s"]))
+    aim = float(reaim.aim[0])
+    # Turned to the aim and at rest: W = V_ds = W_s / (1 + Q_r Q_s) < κ W_s: it may end.
+    aligned = model.reduce(np.array([4.0, 3.0, aim]), np.zeros(2))
+    assert law.compute_guards(0.0, aligned, reaim)[2] > 0
+    # Turned and slow to turn, but rolling: W above κ W_s, so it may not end yet;
+    # the earlier exit (aligned and slow) would have let it.
+    speed = np.sqrt(2 * (kappa * W_s - 0.5 * GAINS["Q_s"]) / 1.0) * 1.05
+    rolling = model.reduce(np.array([4.0, 3.0, aim]), np.array([speed, 0.0]))
+    guards = law.compute_guards(0.0, rolling, reaim)
+    assert guards[2] < 0
+    assert law._storage(rolling) > kappa * W_s
+    slower = model.reduce(np.array([4.0, 3.0, aim]), np.array([speed / 1.05 * 0.95, 0.0]))
+    assert law.compute_guards(0.0, slower, reaim)[2] > 0

@@ -156,6 +156,9 @@ class PcdMode(NamedTuple):
 
     branch: npt.NDArray[np.int64]  #: STEER (1), HOLD (2) or REAIM (3) [...]
     aim: Array  #: r_a, the r being re-aimed to [..., p] (NaN outside REAIM)
+    #: W_s, the branch-1 storage H_d when the re-aim began [...] (NaN outside
+    #: REAIM; None: not recorded, the energy condition of the exit is skipped)
+    level: Array | None = None
 
 
 def _block_diagonal(upper: Array, lower: Array) -> Array:
@@ -346,6 +349,9 @@ class PcdController(IdaPbcController):
                 as_matrix(stall_escape.weight, n_r, f"{field}.stall_escape.weight"),
                 f"{field}.stall_escape.weight",
             )
+        self._energy_exit = False
+        self._stall_speed = 0.0 if stall_escape is None else stall_escape.velocity_threshold
+        self._reaim_contraction = 1.0
         self.field = field
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
         super().__init__(
@@ -361,6 +367,45 @@ class PcdController(IdaPbcController):
         )
         self.pcd_model: PcdModel = model
         self._build_branches(V_ds)
+        if stall_escape is not None:
+            self._derive_reaim_exit(stall_escape, M_ds_m)
+
+    def _derive_reaim_exit(self, escape: StallEscape, M_ds: Array) -> None:
+        """The energy condition that makes the re-aims finitely many (docs/theory.md §6.3).
+
+        With γ = λ_min(Q_r) λ_min(Q_s) (1 - ε²) a stall has W ≥ (1 + γ) V_ds,
+        and a re-aim ends only once W ≤ κ W_s, κ = (1 + γ/2) / (1 + γ) < 1:
+        W at the stalls then falls geometrically. For the end to be reachable
+        the drift of s during a re-aim must stay below γ d_min / 8, which
+        bounds the speed at which a rest counts as a stall:
+        ‖ν‖ < γ λ_min(B_s) d_min / (8 λ_max(M_ds)). Used for one free
+        direction and one r with Q_s = c I, where the argument holds.
+        """
+        model = self.pcd_model
+        if not (model.n_s == 2 and model.k == 1 and model.n_r == 1):
+            return
+        if not np.allclose(self.Q_s, self.Q_s[0, 0] * np.eye(model.n_s)):
+            return
+        gamma = (
+            float(np.min(np.linalg.eigvalsh(self.Q_r)))
+            * float(self.Q_s[0, 0])
+            * (1.0 - escape.abeam_threshold**2)
+        )
+        q_ref = np.zeros(model.n)
+        B = self.reduced_damping(model.reduce(q_ref, np.zeros(model.n - model.k)))
+        n_free = model.n_s - model.k
+        B_s = float(np.min(np.linalg.eigvalsh(B[:n_free, :n_free])))
+        drift_speed = (
+            gamma * B_s * escape.min_distance / (8.0 * float(np.max(np.linalg.eigvalsh(M_ds))))
+        )
+        self._energy_exit = True
+        self._stall_speed = min(escape.velocity_threshold, drift_speed)
+        self._reaim_contraction = (1.0 + 0.5 * gamma) / (1.0 + gamma)
+
+    def _storage(self, state: ReducedState) -> Array:
+        """W: H_d of branch 1 at ``state`` [...] (the storage the re-aim argument counts)."""
+        w = self.desired_kinetic(state).w
+        return 0.5 * np.sum(state.p_t * w, axis=-1) + self.potential.compute_value(state.q)
 
     def _build_branches(self, shaping: Potential, steered: Potential | None = None) -> None:
         """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold.
@@ -391,6 +436,12 @@ class PcdController(IdaPbcController):
         (:func:`gyroscopic_interconnection`).
         """
         self.repulsion_term = repulsion
+        # With others' fields in W the energy condition of the re-aim exit
+        # could wait for ever (a field that grows while the robot turns):
+        # the exit is then the aligned-and-slow test alone.
+        self._energy_exit = False
+        if self.stall_escape is not None:
+            self._stall_speed = self.stall_escape.velocity_threshold
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
         # The full field acts on the translation; the steering term sees its
         # saturated form U_s (RepulsivePotential.compute_steering_terms).
@@ -408,7 +459,9 @@ class PcdController(IdaPbcController):
         """Start in branch 1, every member."""
         batch = state.q.shape[:-1]
         return PcdMode(
-            np.full(batch, STEER, dtype=np.int64), np.full(batch + (self.pcd_model.n_r,), np.nan)
+            np.full(batch, STEER, dtype=np.int64),
+            np.full(batch + (self.pcd_model.n_r,), np.nan),
+            np.full(batch, np.nan),
         )
 
     def _branches(self, mode: PcdMode | None) -> list[tuple[int, npt.NDArray[np.bool_] | None]]:
@@ -506,7 +559,7 @@ class PcdController(IdaPbcController):
             cosine, _ = self._alignment(state)
             stall = np.minimum(
                 np.minimum(
-                    escape.velocity_threshold - np.linalg.norm(state.nu, axis=-1),
+                    self._stall_speed - np.linalg.norm(state.nu, axis=-1),
                     escape.abeam_threshold - cosine,
                 ),
                 distance - escape.min_distance,
@@ -524,6 +577,13 @@ class PcdController(IdaPbcController):
                 np.maximum(cosine - escape.aligned_threshold, settled),
                 escape.rate_threshold - rate,
             )
+            if self._energy_exit and mode.level is not None:
+                # ... and W has fallen below κ W_s (relative, so the guard's scale is 1).
+                level = np.where(np.isnan(mode.level), 1.0, mode.level)
+                drop = (self._reaim_contraction * level - self._storage(state)) / np.maximum(
+                    np.abs(level), 1e-300
+                )
+                aligned = np.where(np.isnan(mode.level), aligned, np.minimum(aligned, drop))
             guards[..., 2] = np.where(branch == REAIM, aligned, -1.0)
         return guards
 
@@ -536,13 +596,15 @@ class PcdController(IdaPbcController):
         branch = np.where(guard == 1, REAIM, branch)
         branch = np.where(guard == 2, STEER, branch)
         aim = np.where((guard == 0)[..., None] | (guard == 2)[..., None], np.nan, mode.aim)
+        previous = mode.level if mode.level is not None else np.full(branch.shape, np.nan)
+        level = np.where(guard == 1, self._storage(state), np.where(guard < 0, previous, np.nan))
         if np.any(guard == 1):
             aim = np.array(aim, dtype=float)
             _, g = self._alignment(state)
             n_s = self.pcd_model.n_s
             for index in np.argwhere(guard == 1) if guard.ndim else [()]:
                 aim[tuple(index)] = self._aim(g[tuple(index)], state.q[tuple(index)][n_s:])
-        return PcdMode(branch.astype(np.int64), aim)
+        return PcdMode(branch.astype(np.int64), aim, np.asarray(level, dtype=float))
 
     def _aim(self, g: Array, r0: Array) -> Array:
         """r_a: the r nearest to ``r0`` [p] whose free directions line up with ``g`` [n - p]."""
