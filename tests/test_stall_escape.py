@@ -121,9 +121,10 @@ def test_reaim_ends_only_once_the_storage_has_fallen():
     gamma = GAINS["Q_r"] * GAINS["Q_s"] * (1 - escape.abeam_threshold**2)
     kappa = (1 + gamma / 2) / (1 + gamma)
     assert law._reaim_contraction == pytest.approx(kappa)
-    # The stall speed keeps the drift during a re-aim below γ d_min / 8.
+    # The stall speed keeps the drift during a re-aim below γ d_min / (8 (1 + γ)²).
     B_s, M_s = GAINS["reduced_damping"][0], 1.0
-    assert law._stall_speed == pytest.approx(gamma * B_s * escape.min_distance / (8 * M_s))
+    drift = gamma * B_s * escape.min_distance / (8 * (1 + gamma) ** 2 * M_s)
+    assert law._stall_speed == pytest.approx(drift)
     stalled = model.reduce(np.array([4.0, 3.0, 0.0]), np.zeros(2))  # abeam, at rest, 1 m away
     mode = law.initial_mode(0.0, stalled)
     assert law.compute_guards(0.0, stalled, mode)[1] > 0

@@ -376,9 +376,9 @@ class PcdController(IdaPbcController):
         With γ = λ_min(Q_r) λ_min(Q_s) (1 - ε²) a stall has W ≥ (1 + γ) V_ds,
         and a re-aim ends only once W ≤ κ W_s, κ = (1 + γ/2) / (1 + γ) < 1:
         W at the stalls then falls geometrically. For the end to be reachable
-        the drift of s during a re-aim must stay below γ d_min / 8, which
-        bounds the speed at which a rest counts as a stall:
-        ‖ν‖ < γ λ_min(B_s) d_min / (8 λ_max(M_ds)). Used for one free
+        the drift of s during a re-aim must stay below γ d_min / (8 (1 + γ)²),
+        which bounds the speed at which a rest counts as a stall:
+        ‖ν‖ < γ λ_min(B_s) d_min / (8 (1 + γ)² λ_max(M_ds)). Used for one free
         direction and one r with Q_s = c I, where the argument holds.
         """
         model = self.pcd_model
@@ -396,7 +396,10 @@ class PcdController(IdaPbcController):
         n_free = model.n_s - model.k
         B_s = float(np.min(np.linalg.eigvalsh(B[:n_free, :n_free])))
         drift_speed = (
-            gamma * B_s * escape.min_distance / (8.0 * float(np.max(np.linalg.eigvalsh(M_ds))))
+            gamma
+            * B_s
+            * escape.min_distance
+            / (8.0 * (1.0 + gamma) ** 2 * float(np.max(np.linalg.eigvalsh(M_ds))))
         )
         self._energy_exit = True
         self._stall_speed = min(escape.velocity_threshold, drift_speed)
