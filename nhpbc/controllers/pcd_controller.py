@@ -24,7 +24,10 @@ minimises ``‖A_s(r)^T ĝ‖² / ‖A_s(r)‖²`` (free directions along g). V_
 left out in this mode, so s stays where it stopped (only damping acts on
 it) and ``r_a`` stays valid while r turns. Once aligned and slow, the law
 returns to branch 1, whose s-force now drives the robot along the line to
-the goal. H_d may jump at these switches, as at any branch change; inside
+the goal; for a robot without avoidance and Q_s = c I the return also waits
+until H_d of branch 1 has fallen below a fixed fraction of its value at the
+stall, which makes the number of re-aims finite (docs/theory.md §6.3). H_d
+may jump at these switches, as at any branch change; inside
 each mode it does not rise.
 """
 
