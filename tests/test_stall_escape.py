@@ -121,10 +121,14 @@ def test_reaim_ends_only_once_the_storage_has_fallen():
     gamma = GAINS["Q_r"] * GAINS["Q_s"] * (1 - escape.abeam_threshold**2)
     kappa = (1 + gamma / 2) / (1 + gamma)
     assert law._reaim_contraction == pytest.approx(kappa)
-    # The stall speed keeps the drift during a re-aim below γ d_min / (8 (1 + γ)²).
+    # The stall speed σ d keeps the drift during a re-aim below γ d / (8 (1 + γ)²).
     B_s, M_s = GAINS["reduced_damping"][0], 1.0
-    drift = gamma * B_s * escape.min_distance / (8 * (1 + gamma) ** 2 * M_s)
-    assert law._stall_speed == pytest.approx(drift)
+    assert law._stall_rate == pytest.approx(gamma * B_s / (8 * (1 + gamma) ** 2 * M_s))
+    near = 0.002 / law._stall_rate  # where σ d = 2e-3 > velocity_threshold 1e-3: no effect
+    for d, speed, fires in [(1.0, 0.9e-3, True), (near, 0.9e-3, True), (0.006, 0.9e-3, False)]:
+        state = model.reduce(np.array([4.0, 4.0 - d, 0.0]), np.array([speed, 0.0]))
+        guard = law.compute_guards(0.0, state, law.initial_mode(0.0, state))[1]
+        assert (guard > 0) == fires, (d, guard)
     stalled = model.reduce(np.array([4.0, 3.0, 0.0]), np.zeros(2))  # abeam, at rest, 1 m away
     mode = law.initial_mode(0.0, stalled)
     assert law.compute_guards(0.0, stalled, mode)[1] > 0

@@ -354,6 +354,8 @@ class PcdController(IdaPbcController):
             )
         self._energy_exit = False
         self._stall_speed = 0.0 if stall_escape is None else stall_escape.velocity_threshold
+        #: σ [1/s]: a rest at distance d is a stall only below the speed σ d (huge: no bound).
+        self._stall_rate = 1e300
         self._reaim_contraction = 1.0
         self.field = field
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
@@ -379,10 +381,11 @@ class PcdController(IdaPbcController):
         With γ = λ_min(Q_r) λ_min(Q_s) (1 - ε²) a stall has W ≥ (1 + γ) V_ds,
         and a re-aim ends only once W ≤ κ W_s, κ = (1 + γ/2) / (1 + γ) < 1:
         W at the stalls then falls geometrically. For the end to be reachable
-        the drift of s during a re-aim must stay below γ d_min / (8 (1 + γ)²),
-        which bounds the speed at which a rest counts as a stall:
-        ‖ν‖ < γ λ_min(B_s) d_min / (8 (1 + γ)² λ_max(M_ds)). Used for one free
-        direction and one r with Q_s = c I, where the argument holds.
+        the drift of s during a re-aim must stay below γ d / (8 (1 + γ)²) at
+        the distance d of the stall, which bounds the speed at which a rest
+        counts as a stall: ‖ν‖ < σ d, σ = γ λ_min(B_s) / (8 (1 + γ)² λ_max(M_ds))
+        (and below ``velocity_threshold``). Used for one free direction and
+        one r with Q_s = c I, where the argument holds.
         """
         model = self.pcd_model
         if not (model.n_s == 2 and model.k == 1 and model.n_r == 1):
@@ -398,14 +401,10 @@ class PcdController(IdaPbcController):
         B = self.reduced_damping(model.reduce(q_ref, np.zeros(model.n - model.k)))
         n_free = model.n_s - model.k
         B_s = float(np.min(np.linalg.eigvalsh(B[:n_free, :n_free])))
-        drift_speed = (
-            gamma
-            * B_s
-            * escape.min_distance
-            / (8.0 * (1.0 + gamma) ** 2 * float(np.max(np.linalg.eigvalsh(M_ds))))
-        )
         self._energy_exit = True
-        self._stall_speed = min(escape.velocity_threshold, drift_speed)
+        self._stall_rate = (
+            gamma * B_s / (8.0 * (1.0 + gamma) ** 2 * float(np.max(np.linalg.eigvalsh(M_ds))))
+        )
         self._reaim_contraction = (1.0 + 0.5 * gamma) / (1.0 + gamma)
 
     def _storage(self, state: ReducedState) -> Array:
@@ -447,7 +446,7 @@ class PcdController(IdaPbcController):
         # the exit is then the aligned-and-slow test alone.
         self._energy_exit = False
         if self.stall_escape is not None:
-            self._stall_speed = self.stall_escape.velocity_threshold
+            self._stall_rate = 1e300
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
         # The full field acts on the translation; the steering term sees its
         # saturated form U_s (RepulsivePotential.compute_steering_terms).
@@ -565,7 +564,8 @@ class PcdController(IdaPbcController):
             cosine, _ = self._alignment(state)
             stall = np.minimum(
                 np.minimum(
-                    self._stall_speed - np.linalg.norm(state.nu, axis=-1),
+                    np.minimum(self._stall_speed, self._stall_rate * distance)
+                    - np.linalg.norm(state.nu, axis=-1),
                     escape.abeam_threshold - cosine,
                 ),
                 distance - escape.min_distance,
