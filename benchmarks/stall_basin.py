@@ -128,6 +128,34 @@ def figure(q0: np.ndarray, plain: list[dict], remedied: list[dict], rho_c: float
     fig.savefig(path, dpi=110)
 
 
+def write_record(record: dict, path: Path) -> None:
+    """The results as JSON, one run per line, numbers rounded to what they mean."""
+
+    def rounded(value):
+        if isinstance(value, float):
+            return float(f"{value:.6g}")
+        if isinstance(value, list):
+            return [rounded(v) for v in value]
+        if isinstance(value, dict):
+            return {k: rounded(v) for k, v in value.items()}
+        return value
+
+    record = rounded(record)
+    lines = ["{"]
+    items = list(record.items())
+    for i, (key, value) in enumerate(items):
+        end = "," if i < len(items) - 1 else ""
+        if isinstance(value, dict) and "runs" in value:
+            head = {k: v for k, v in value.items() if k != "runs"}
+            runs = ",\n".join("   " + json.dumps(run) for run in value["runs"])
+            body = json.dumps(head)[:-1] + ', "runs": [\n' + runs + "\n  ]}"
+            lines.append(f" {json.dumps(key)}: {body}{end}")
+        else:
+            lines.append(f" {json.dumps(key)}: {json.dumps(value)}{end}")
+    lines.append("}")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--half-width", type=float, default=3.0, help="grid half width [m]")
@@ -179,7 +207,7 @@ def main() -> None:
         }
         print(key, dict(counts), f"{wall:.1f} s wall", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(record, indent=1))
+    write_record(record, args.out)
     figure(q0, runs[False], runs[True], rho_c, args.figure)
     print("wrote", args.out, args.figure)
 

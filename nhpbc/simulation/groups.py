@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..linalg import mtv
-from ..models.actuator_limits import Saturated, saturate
+from ..models.actuator_limits import KNEE, Saturated, saturate
 
 Array = npt.NDArray[np.float64]
 
@@ -74,7 +74,7 @@ class AgentGroup(ABC):
         none = np.full(self.m, np.inf)
         self.effort = np.array([none if lim is None else lim.effort for lim in limits])
         self.velocity = np.array([none if lim is None else lim.velocity for lim in limits])
-        self.knee = np.array([[0.9 if lim is None else lim.knee] for lim in limits])
+        self.knee = np.array([[KNEE if lim is None else lim.knee] for lim in limits])
         self.limited = any(lim is not None for lim in limits)
 
     def effort_limited(self, j: int) -> bool:
