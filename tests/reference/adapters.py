@@ -187,8 +187,9 @@ def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[A
     data = scenario_data(scenario)
     for key in drop:
         data.pop(key, None)
-    ref_scenario, new_scenario = REFERENCE.load(reference_data(data)), NEW.load(
-        with_reference_defaults(data)
+    ref_scenario, new_scenario = (
+        REFERENCE.load(reference_data(data)),
+        NEW.load(with_reference_defaults(data)),
     )
     return (
         ref_scenario,
