@@ -242,3 +242,38 @@ def test_cli_run_reports_saturation(tmp_path):
     assert entry["actuator_limits"]["effort"] == [2.0, 2.0]
     assert np.load(out / "trajectory.npz")["r/saturated"].any()
     assert (out / "figures" / "saturation.png").is_file()
+
+
+@pytest.mark.parametrize("rate", [None, 50])
+def test_limits_of_a_hand_written_model_in_every_path(rate):
+    """YAML limits on a built-in model: batched and alone, continuous or sampled, the same run."""
+    drive = {"type": "differential_drive", "limits": {"effort": 0.05, "velocity": 30.0}}
+    law = {"type": "pcd_ida_pbc", "Q_s": 1.0, "Q_r": 0.5, "reduced_damping": [2.0, 1.0]}
+    paths = {}
+    for batch in ("auto", "never"):
+        data = {
+            "name": "hand_limits",
+            "duration": 2.0,
+            "log_rate": 20,
+            "integrator": {"batch": batch},
+            "agents": [
+                {
+                    "name": f"r{i}",
+                    "model": drive,
+                    "initial": {"q": [0.0, 0.5 * i, 0.2]},
+                    "controller": {**law, "goal": {"s": [3.0, 0.5 * i]}},
+                }
+                for i in range(2)
+            ],
+        }
+        if rate is not None:
+            data["control_rate"] = rate
+        scenario = scenario_from_dict(data)
+        result = simulate(scenario.agents, scenario.options)
+        for name in ("r0", "r1"):
+            log = result.agents[name]
+            assert np.max(np.abs(log.tau)) <= 0.05 + 1e-12
+            assert log.saturated is not None and log.saturated.any()
+        paths[batch] = np.concatenate([result.agents[n].q for n in ("r0", "r1")])
+    # Continuous runs agree to the integrator's tolerance, sampled ones to round-off.
+    assert np.max(np.abs(paths["auto"] - paths["never"])) < (1e-6 if rate is None else 1e-12)
