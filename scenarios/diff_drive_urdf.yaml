@@ -8,8 +8,9 @@
 #   Q_s = 4.892 m,  B_s = 4.588 m,  Q_r = 0.01922 I0 / m^2,  B_w = 1.974 I0.
 # tests/test_urdf_wheeled.py checks that both runs give the same trajectory.
 # To stay the paper's run, the URDF's actuator limits (2 N m, 20 rad/s per
-# wheel) are off and so is the stall remedy: with the limits on, the wheels
-# run at their 20 rad/s limit and the robot is still 'unfinished' at 20 s.
+# wheel) are off and so is the stall remedy: with the limits on (and the
+# paper's law) the wheels run at their 20 rad/s limit, the limits act for
+# 3.4 s, and the robot comes to rest abeam 1.46 m from the goal ('stalled').
 name: diff_drive_urdf
 description: the paper's proposed law on the differential drive built from URDF
 duration: 20.0
