@@ -359,6 +359,9 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
             line += f", orientation error {entry['orientation_error']:.4f} rad"
         if entry["settling_time"] is not None:
             line += f", settled at {entry['settling_time']:.2f} s"
+        limits = entry.get("actuator_limits")
+        if limits is not None and limits["time_at_saturation"] > 0.0:
+            line += f", actuator limits acting {limits['time_at_saturation']:.2f} s"
         print(line)
         if entry["status"] == "stalled":
             stall = entry["stall"]
