@@ -16,14 +16,18 @@ when D_s^T Hess(V_ds) A_s = 0).
 
 Stalls. Branch 1 has spurious equilibria where the free directions are
 orthogonal to g = ∂V_ds/∂s ≠ 0 (docs/theory.md §6.1); the paper's proof misses them.
-The optional *re-aim* remedy (:class:`StallEscape`, off by default) adds a
+The *re-aim* remedy (:class:`StallEscape`; on by default in scenario files,
+off unless given in Python) adds a
 third mode: when the robot is at rest, away from the goal and abeam of g, the
 desired potential becomes ``V_d = ½ (r - r_a)^T Q_a (r - r_a)`` where ``r_a``
 minimises ``‖A_s(r)^T ĝ‖² / ‖A_s(r)‖²`` (free directions along g). V_ds is
 left out in this mode, so s stays where it stopped (only damping acts on
 it) and ``r_a`` stays valid while r turns. Once aligned and slow, the law
 returns to branch 1, whose s-force now drives the robot along the line to
-the goal. H_d may jump at these switches, as at any branch change; inside
+the goal; for a robot without avoidance and Q_s = c I the return also waits
+until H_d of branch 1 has fallen below a fixed fraction of its value at the
+stall, which makes the number of re-aims finite (docs/theory.md §6.3). H_d
+may jump at these switches, as at any branch change; inside
 each mode it does not rise.
 """
 
@@ -71,6 +75,14 @@ class BranchSwitch:
 class StallEscape:
     """The re-aim remedy for the spurious equilibria of branch 1.
 
+    The two thresholds that decide what counts as a stall are tied to the
+    run's tolerances (:meth:`for_tolerances`, what a scenario file uses): a
+    rest closer to the goal than ``min_distance`` is left alone, so
+    ``min_distance`` must be smaller than the position tolerance, or a robot
+    could rest between the two for ever, neither re-aimed nor converged (a
+    dead band). The defaults here are those of the default tolerances
+    (position 1 cm, rest speed 1e-3).
+
     Attributes:
         velocity_threshold: ‖ν‖ below which the robot counts as at rest.
         abeam_threshold: |cos| of the angle between the free directions and
@@ -85,8 +97,11 @@ class StallEscape:
     abeam_threshold: float = 0.05
     aligned_threshold: float = 0.999
     rate_threshold: float = 0.05
-    min_distance: float = 0.02
+    min_distance: float = 0.005
     weight: float | list[float] | list[list[float]] = 1.0
+
+    #: min_distance as a fraction of the position tolerance (:meth:`for_tolerances`).
+    DISTANCE_FRACTION = 0.5
 
     def __post_init__(self) -> None:
         check_positive(self.velocity_threshold, "stall_escape.velocity_threshold")
@@ -99,6 +114,33 @@ class StallEscape:
                 "must lie between abeam_threshold and 1",
                 "e.g. abeam_threshold 0.05, aligned_threshold 0.999",
             )
+
+    @classmethod
+    def for_tolerances(cls, position: float, rest_speed: float, **settings: object) -> StallEscape:
+        """The remedy whose stall test agrees with the tolerances of a run.
+
+        ``min_distance`` defaults to half the position tolerance [m] and
+        ``velocity_threshold`` to the rest speed; ``settings`` may set any
+        field, but a ``min_distance`` at or above ``position`` is refused
+        (the dead band of the class docstring).
+
+        Raises:
+            ConfigurationError: ``min_distance`` ≥ ``position``, naming
+                ``stall_escape.min_distance``.
+        """
+        given = {key: value for key, value in settings.items() if value is not None}
+        given.setdefault("min_distance", cls.DISTANCE_FRACTION * position)
+        given.setdefault("velocity_threshold", rest_speed)
+        escape = cls(**given)  # type: ignore[arg-type]
+        if escape.min_distance >= position:
+            raise ConfigurationError(
+                "stall_escape.min_distance",
+                f"{escape.min_distance:g} m is not below tolerances.position {position:g} m: "
+                "a robot could rest between the two for ever, neither re-aimed nor converged",
+                f"leave it out (default {cls.DISTANCE_FRACTION:g} x tolerances.position) "
+                "or make it smaller than tolerances.position",
+            )
+        return escape
 
 
 def wrap(angle: Array) -> Array:
@@ -116,6 +158,9 @@ class PcdMode(NamedTuple):
 
     branch: npt.NDArray[np.int64]  #: STEER (1), HOLD (2) or REAIM (3) [...]
     aim: Array  #: r_a, the r being re-aimed to [..., p] (NaN outside REAIM)
+    #: W_s, the branch-1 storage H_d when the re-aim began [...] (NaN outside
+    #: REAIM; None: not recorded, the energy condition of the exit is skipped)
+    level: Array | None = None
 
 
 def _block_diagonal(upper: Array, lower: Array) -> Array:
@@ -306,6 +351,11 @@ class PcdController(IdaPbcController):
                 as_matrix(stall_escape.weight, n_r, f"{field}.stall_escape.weight"),
                 f"{field}.stall_escape.weight",
             )
+        self._energy_exit = False
+        self._stall_speed = 0.0 if stall_escape is None else stall_escape.velocity_threshold
+        #: σ [1/s]: a rest at distance d is a stall only below the speed σ d (huge: no bound).
+        self._stall_rate = 1e300
+        self._reaim_contraction = 1.0
         self.field = field
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
         super().__init__(
@@ -321,6 +371,45 @@ class PcdController(IdaPbcController):
         )
         self.pcd_model: PcdModel = model
         self._build_branches(V_ds)
+        if stall_escape is not None:
+            self._derive_reaim_exit(stall_escape, M_ds_m)
+
+    def _derive_reaim_exit(self, escape: StallEscape, M_ds: Array) -> None:
+        """The energy condition that makes the re-aims finitely many (docs/theory.md §6.3).
+
+        With γ = λ_min(Q_r) λ_min(Q_s) (1 - ε²) a stall has W ≥ (1 + γ) V_ds,
+        and a re-aim ends only once W ≤ κ W_s, κ = (1 + γ/2) / (1 + γ) < 1:
+        W at the stalls then falls geometrically. For the end to be reachable
+        the drift of s during a re-aim must stay below γ d / (8 (1 + γ)²) at
+        the distance d of the stall, which bounds the speed at which a rest
+        counts as a stall: ‖ν‖ < σ d, σ = γ λ_min(B_s) / (8 (1 + γ)² λ_max(M_ds))
+        (and below ``velocity_threshold``). Used for one free direction and
+        one r with Q_s = c I, where the argument holds.
+        """
+        model = self.pcd_model
+        if not (model.n_s == 2 and model.k == 1 and model.n_r == 1):
+            return
+        if not np.allclose(self.Q_s, self.Q_s[0, 0] * np.eye(model.n_s)):
+            return
+        gamma = (
+            float(np.min(np.linalg.eigvalsh(self.Q_r)))
+            * float(self.Q_s[0, 0])
+            * (1.0 - escape.abeam_threshold**2)
+        )
+        q_ref = np.zeros(model.n)
+        B = self.reduced_damping(model.reduce(q_ref, np.zeros(model.n - model.k)))
+        n_free = model.n_s - model.k
+        B_s = float(np.min(np.linalg.eigvalsh(B[:n_free, :n_free])))
+        self._energy_exit = True
+        self._stall_rate = (
+            gamma * B_s / (8.0 * (1.0 + gamma) ** 2 * float(np.max(np.linalg.eigvalsh(M_ds))))
+        )
+        self._reaim_contraction = (1.0 + 0.5 * gamma) / (1.0 + gamma)
+
+    def _storage(self, state: ReducedState) -> Array:
+        """W: H_d of branch 1 at ``state`` [...] (the storage the re-aim argument counts)."""
+        w = self.desired_kinetic(state).w
+        return 0.5 * np.sum(state.p_t * w, axis=-1) + self.potential.compute_value(state.q)
 
     def _build_branches(self, shaping: Potential, steered: Potential | None = None) -> None:
         """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold.
@@ -351,6 +440,12 @@ class PcdController(IdaPbcController):
         (:func:`gyroscopic_interconnection`).
         """
         self.repulsion_term = repulsion
+        # With others' fields in W the energy condition of the re-aim exit
+        # could wait for ever (a field that grows while the robot turns):
+        # the exit is then the aligned-and-slow test alone.
+        self._energy_exit = False
+        if self.stall_escape is not None:
+            self._stall_rate = 1e300
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
         # The full field acts on the translation; the steering term sees its
         # saturated form U_s (RepulsivePotential.compute_steering_terms).
@@ -368,7 +463,9 @@ class PcdController(IdaPbcController):
         """Start in branch 1, every member."""
         batch = state.q.shape[:-1]
         return PcdMode(
-            np.full(batch, STEER, dtype=np.int64), np.full(batch + (self.pcd_model.n_r,), np.nan)
+            np.full(batch, STEER, dtype=np.int64),
+            np.full(batch + (self.pcd_model.n_r,), np.nan),
+            np.full(batch, np.nan),
         )
 
     def _branches(self, mode: PcdMode | None) -> list[tuple[int, npt.NDArray[np.bool_] | None]]:
@@ -466,7 +563,8 @@ class PcdController(IdaPbcController):
             cosine, _ = self._alignment(state)
             stall = np.minimum(
                 np.minimum(
-                    escape.velocity_threshold - np.linalg.norm(state.nu, axis=-1),
+                    np.minimum(self._stall_speed, self._stall_rate * distance)
+                    - np.linalg.norm(state.nu, axis=-1),
                     escape.abeam_threshold - cosine,
                 ),
                 distance - escape.min_distance,
@@ -484,6 +582,13 @@ class PcdController(IdaPbcController):
                 np.maximum(cosine - escape.aligned_threshold, settled),
                 escape.rate_threshold - rate,
             )
+            if self._energy_exit and mode.level is not None:
+                # ... and W has fallen below κ W_s (relative, so the guard's scale is 1).
+                level = np.where(np.isnan(mode.level), 1.0, mode.level)
+                drop = (self._reaim_contraction * level - self._storage(state)) / np.maximum(
+                    np.abs(level), 1e-300
+                )
+                aligned = np.where(np.isnan(mode.level), aligned, np.minimum(aligned, drop))
             guards[..., 2] = np.where(branch == REAIM, aligned, -1.0)
         return guards
 
@@ -496,13 +601,15 @@ class PcdController(IdaPbcController):
         branch = np.where(guard == 1, REAIM, branch)
         branch = np.where(guard == 2, STEER, branch)
         aim = np.where((guard == 0)[..., None] | (guard == 2)[..., None], np.nan, mode.aim)
+        previous = mode.level if mode.level is not None else np.full(branch.shape, np.nan)
+        level = np.where(guard == 1, self._storage(state), np.where(guard < 0, previous, np.nan))
         if np.any(guard == 1):
             aim = np.array(aim, dtype=float)
             _, g = self._alignment(state)
             n_s = self.pcd_model.n_s
             for index in np.argwhere(guard == 1) if guard.ndim else [()]:
                 aim[tuple(index)] = self._aim(g[tuple(index)], state.q[tuple(index)][n_s:])
-        return PcdMode(branch.astype(np.int64), aim)
+        return PcdMode(branch.astype(np.int64), aim, np.asarray(level, dtype=float))
 
     def _aim(self, g: Array, r0: Array) -> Array:
         """r_a: the r nearest to ``r0`` [p] whose free directions line up with ``g`` [n - p]."""

@@ -40,6 +40,7 @@ from ..models import (
     PcdModel,
     PinocchioModel,
 )
+from ..models.actuator_limits import ActuatorLimits
 from ..models.cart_pendulum import CartPendulumModel, CartPendulumParameters
 from ..models.point_mass import PointMassModel
 from ..models.pvtol import PvtolModel, PvtolParameters
@@ -77,7 +78,6 @@ from .schema import (
     PvtolControllerSpec,
     PvtolSpec,
     ScenarioSpec,
-    StallEscapeSpec,
     TolerancesSpec,
     UrdfModelSpec,
     UrdfWheeledSpec,
@@ -178,7 +178,10 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
                 f"duplicate agent name '{name}' (also agents[{names.index(name)}].name)",
                 "give every agent a unique name",
             )
-    agents = [_build_agent(agent, f"agents[{i}]", base) for i, agent in enumerate(spec.agents)]
+    agents = [
+        _build_agent(agent, f"agents[{i}]", base, spec.tolerances)
+        for i, agent in enumerate(spec.agents)
+    ]
     graph = None
     if spec.graph is not None:
         graph = build_team(spec.graph, agents, spec.agents)
@@ -511,7 +514,84 @@ def _check_mass_matrix(model: PinocchioModel, q0: Any, field: str) -> None:
     )
 
 
-def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
+def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | None:
+    """(effort [m], velocity [m]) the URDF declares for the model's inputs, or None.
+
+    A fixed-base URDF robot: its joints' limits (after locking), in input
+    order. A differential wheeled base: its wheel joints' limits, in input
+    order (right, left). Zero or missing values are no limit (URDF uses 0
+    for "not given"). Other models declare none.
+    """
+    if isinstance(model, PinocchioModel):
+        effort = np.array(model.pin_model.effortLimit, dtype=float)
+        velocity = np.array(model.pin_model.velocityLimit, dtype=float)
+    elif isinstance(model, UrdfWheeledModel) and model.actuation == "differential":
+        from lxml import etree
+
+        source = str(getattr(model, "urdf_source", ""))
+        tree = etree.parse(source, etree.XMLParser(remove_comments=True))
+        values = []
+        joints = {element.get("name"): element for element in tree.iter("joint")}
+        for joint in reversed(spec.wheels):  # inputs are (tau_right, tau_left)
+            element = joints.get(joint)
+            limit = element.find("limit") if element is not None else None
+            values.append(
+                [
+                    float(limit.get(key, 0.0)) if limit is not None else 0.0
+                    for key in ("effort", "velocity")
+                ]
+            )
+        effort, velocity = np.array(values).T
+    else:
+        return None
+    effort = np.where(effort > 0.0, effort, np.inf)
+    velocity = np.where((velocity > 0.0) & np.isfinite(effort), velocity, np.inf)
+    if not np.any(np.isfinite(effort)):
+        return None
+    return effort, velocity
+
+
+def _build_limits(spec: Any, model: ConstrainedModel, field: str) -> ActuatorLimits | None:
+    """The agent's actuator limits from ``model.limits`` and the URDF (schema LimitsSpec)."""
+    given = spec.limits
+    if given is False:
+        return None
+    declared = _declared_limits(model, spec)
+    if given is True:
+        if declared is None:
+            return None
+        return _scoped(lambda: ActuatorLimits(*declared, source="urdf"), field)
+    m = model.m
+    values = {}
+    for key, default in zip(("effort", "velocity"), declared or (None, None), strict=True):
+        value = getattr(given, key)
+        if value is None:
+            values[key] = np.full(m, np.inf) if default is None else default
+            continue
+        vector = np.atleast_1d(np.asarray(value, dtype=float))
+        if vector.size == 1:
+            vector = np.full(m, float(vector[0]))
+        if vector.size != m:
+            raise ConfigurationError(
+                f"{field}.limits.{key}",
+                f"{vector.size} values for {m} inputs",
+                f"give one value, or one per input ({', '.join(model.input_names)})",
+            )
+        values[key] = vector
+    source = "yaml" if declared is None else "yaml+urdf"
+    if not np.any(np.isfinite(values["effort"])) and not np.any(np.isfinite(values["velocity"])):
+        return None
+    return _scoped(
+        lambda: ActuatorLimits(
+            values["effort"], values["velocity"], knee=given.knee, source=source
+        ),
+        field,
+    )
+
+
+def _build_agent(
+    spec: AgentSpec, field: str, base_dir: Path, tolerances: TolerancesSpec | None = None
+) -> Agent:
     if isinstance(spec.model, UrdfWheeledSpec):
         _check_constraint_formulas(spec.model, f"{field}.model", spec.initial.q)
     model = build_model(spec.model, f"{field}.model", base_dir)
@@ -531,10 +611,16 @@ def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
             _PendingTeamLaw(spec, field),
             np.asarray(spec.initial.q),
             np.asarray(nu0),
+            _build_limits(spec.model, model, f"{field}.model"),
         )
     try:
         controller = build_controller(
-            spec.controller, model, f"{field}.controller", f"{field}.model", spec.initial.q
+            spec.controller,
+            model,
+            f"{field}.controller",
+            f"{field}.model",
+            spec.initial.q,
+            tolerances,
         )
     except NotInPcdClass as error:
         needs = f"controller type '{spec.controller.type}' needs a model in the PCD class"
@@ -550,8 +636,11 @@ def _build_agent(spec: AgentSpec, field: str, base_dir: Path) -> Agent:
             raise ConfigurationError(f"{field}.initial.q", problem, "start inside the domain")
     n_nu = model.n - model.k
     nu0 = spec.initial.nu if spec.initial.nu is not None else np.zeros(n_nu)
+    actuators = _build_limits(spec.model, model, f"{field}.model")
     try:
-        return Agent(spec.name, model, controller, np.asarray(spec.initial.q), np.asarray(nu0))
+        return Agent(
+            spec.name, model, controller, np.asarray(spec.initial.q), np.asarray(nu0), actuators
+        )
     except ConfigurationError as error:
         problem = error.problem
         which = "q" if error.field.endswith(".q") else "nu"
@@ -564,8 +653,13 @@ def build_controller(
     field: str = "controller",
     model_field: str = "model",
     initial_q: Any = None,
+    tolerances: TolerancesSpec | None = None,
 ) -> Controller:
-    """Controller from its spec, for ``model``."""
+    """Controller from its spec, for ``model``.
+
+    ``tolerances`` (default: the defaults of a scenario file) set the stall
+    test of ``pcd_ida_pbc``'s re-aim remedy (:meth:`StallEscape.for_tolerances`).
+    """
     if isinstance(spec, PassiveControllerSpec):
         if model.m < model.n - model.k:
             raise ConfigurationError(
@@ -635,8 +729,8 @@ def build_controller(
             # Team members without goal.s are built by build_team.
             assert spec.goal is not None and spec.goal.s is not None
             escape = spec.stall_escape
-            if escape is True:
-                escape = StallEscapeSpec()
+            tol = tolerances if tolerances is not None else TolerancesSpec()
+            settings = {} if escape is True or escape is False else escape.model_dump()
             return PcdController(
                 model,
                 goal_s=spec.goal.s,
@@ -654,7 +748,12 @@ def build_controller(
                 stall_escape=(
                     None
                     if escape is False
-                    else _scoped(lambda: StallEscape(**escape.model_dump()), f"{field}")  # type: ignore[union-attr]
+                    else _scoped(
+                        lambda: StallEscape.for_tolerances(
+                            tol.position, tol.rest_speed, **settings
+                        ),
+                        f"{field}",
+                    )
                 ),
                 field=field,
                 model_field=model_field,

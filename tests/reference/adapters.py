@@ -115,9 +115,51 @@ def scenario_data(name: str) -> dict[str, Any]:
     return data
 
 
+#: Keys the reference predates, removed from its copy of a scenario: with
+#: them left out the reference does what ``nhpbc`` does with them off
+#: (``model.limits: false``: no actuator limits).
+NEW_MODEL_KEYS = ("limits",)
+
+
+def strip_new_keys(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` without the keys of NEW_MODEL_KEYS in any agent's model."""
+    data = copy.deepcopy(data)
+    for agent in data.get("agents") or []:
+        model = agent.get("model") if isinstance(agent, dict) else None
+        if isinstance(model, dict):
+            for key in NEW_MODEL_KEYS:
+                model.pop(key, None)
+    return data
+
+
+def without_limits(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with every agent's actuator limits off (``model.limits: false``)."""
+    data = copy.deepcopy(data)
+    for agent in data.get("agents") or []:
+        agent["model"] = {**agent["model"], "limits": False}
+    return data
+
+
+def with_reference_defaults(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` that states the reference's defaults where nhpbc's changed.
+
+    By design (issue 13) nhpbc's ``pcd_ida_pbc`` re-aims at stalls unless told
+    otherwise and its models apply the URDF's actuator limits; the reference
+    did neither. Stating ``stall_escape: false`` and ``model.limits: false``
+    where the scenario is silent makes nhpbc build what the reference builds,
+    so a comparison still checks the law and the model the reference had.
+    """
+    data = without_limits(data)
+    for agent in data.get("agents") or []:
+        law = agent.get("controller")
+        if isinstance(law, dict) and law.get("type") == "pcd_ida_pbc":
+            agent["controller"] = {**law, "stall_escape": law.get("stall_escape", False)}
+    return data
+
+
 def reference_data(data: dict[str, Any]) -> dict[str, Any]:
     """``data`` for the reference: every agent on its own (``integrator.batch: never``)."""
-    data = copy.deepcopy(data)
+    data = strip_new_keys(data)
     integrator = dict(data.get("integrator") or {})
     integrator["batch"] = "never"
     data["integrator"] = integrator
@@ -129,17 +171,26 @@ def load_pair(data: dict[str, Any]) -> tuple[Any, Any]:
     return REFERENCE.load(reference_data(data)), NEW.load(data)
 
 
+def load_pair_as_reference(data: dict[str, Any]) -> tuple[Any, Any]:
+    """Like :func:`load_pair`, with nhpbc's actuator limits off (the reference has none)."""
+    return REFERENCE.load(reference_data(data)), NEW.load(without_limits(data))
+
+
 def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[Any, Any, Any, Any]:
     """(reference scenario, nhpbc scenario, reference agent, nhpbc agent) for one agent.
 
     Both are built from the same shipped scenario; ``drop`` removes top-level
     keys from its dict first (e.g. ``avoidance``, whose repulsion is sensed by
-    the simulator, not by a lone law).
+    the simulator, not by a lone law). nhpbc gets the reference's defaults stated
+    where its own changed (:func:`with_reference_defaults`).
     """
     data = scenario_data(scenario)
     for key in drop:
         data.pop(key, None)
-    ref_scenario, new_scenario = load_pair(data)
+    ref_scenario, new_scenario = (
+        REFERENCE.load(reference_data(data)),
+        NEW.load(with_reference_defaults(data)),
+    )
     return (
         ref_scenario,
         new_scenario,
