@@ -214,6 +214,9 @@ def _stack_members(values: list[Any], memo: dict[tuple[int, ...], Any]) -> Any:
         if all(value is first for value in values):
             return first
         raise Unstackable(f"different {kind.__name__} objects")
+    names = vars(first).keys()
+    if any(vars(value).keys() != names for value in values):
+        raise Unstackable(f"{kind.__name__} objects with different attributes")
     result = copy.copy(first)
     memo[key] = result
     for name, _ in _attributes(first):  # type: ignore[union-attr]

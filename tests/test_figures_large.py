@@ -27,6 +27,7 @@ RING_FIGURES = {
     "distances",
     "consensus",
     "trajectories_3d",
+    "saturation",  # the diff drive's URDF declares its actuator limits
 }
 
 
@@ -152,7 +153,7 @@ def test_the_artists_of_a_large_team_do_not_grow_with_its_size(tmp_path, monkeyp
         folder = tmp_path / str(count)
         folder.mkdir()
         written = figures.draw_figures(arrays, meta, folder)
-        assert {path.stem for path in written} == RING_FIGURES
+        assert {path.stem for path in written} == RING_FIGURES - {"saturation"}  # no limits
         assert all(path.stat().st_size > 5_000 for path in written)
         counts[count] = {name: stats["artists"] for name, stats in spy.figures.items()}
         monkeypatch.undo()

@@ -475,12 +475,13 @@ def run_agents(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
-        taus = [
-            group.inputs(state, modes[g], views[g], t)
+        applied = [
+            group.applied_inputs(state, modes[g], views[g], t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
+        taus = [a.tau for a in applied]
         if logged:
-            recorder.record(t, states, taus, modes, segments, z)
+            recorder.record(t, states, taus, modes, segments, z, [a.bound for a in applied])
             if on_sample is not None:
                 on_sample(t)
         if step == steps:
