@@ -48,8 +48,9 @@ graph:
     - {tail: a4, head: a1, weight: 1.0, offset: [0.0, 1.4142136]}
   leaders:
     - {agent: c, gain: 10.0, target: [2.0, 1.0]}
-# Measured (docs/theory.md §9, known limit): the formation settles to a few
-# mm, but Σ H_d + V_c is not monotone here (largest rise about 2.0, from
-# 699 at the start): V_dr of each robot depends on its neighbours' z, a cross term no
-# agent damps. With a weak steering gain (Q_r = 0.1) the robots stall
-# instead, tens of cm short (the spurious equilibria of docs/theory.md §6.1).
+# Measured: every edge within 0.55 mm at 40 s and Σ H_d + V_c never rises
+# (698.9 -> 1.1e-4): each robot sends its steering vector with z (the
+# one-hop law, docs/theory.md §9.6). graph.wheeled_law: neighbours_frozen
+# (the earlier law, not passive) rises by 1.96. With a weak steering gain
+# (Q_r = 0.1) the robots stall instead, tens of cm short (the spurious
+# equilibria of docs/theory.md §6.1).

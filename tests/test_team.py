@@ -271,14 +271,10 @@ def test_formations_reach_consensus(name):
         assert errors[-1] <= 0.01, key
     lyapunov = result.team.lyapunov
     rise = np.max(lyapunov - np.minimum.accumulate(lyapunov))
-    if name == "pvtol_arms_docking":
-        assert (
-            rise <= 1e-8 * lyapunov[0]
-        )  # holonomic and underactuated agents: a team Lyapunov function
-    else:
-        # Wheeled agents: V_dr depends on neighbours' z, Σ H_d + V_c may rise (docs/theory.md §9).
-        # The summary reports it; this pins that the rise is real and small.
-        assert 0.0 < rise < 1e-2 * lyapunov[0]
+    # Holonomic and underactuated agents, and wheeled agents under the one-hop law
+    # (docs/theory.md §9.6): Σ H_d + V_c is a team Lyapunov function. The earlier
+    # wheeled law rises (tests/test_wheeled_team_law.py).
+    assert rise <= 1e-8 * lyapunov[0]
 
 
 def test_wheeled_team_switches_to_branch_two_on_the_network_gradient():

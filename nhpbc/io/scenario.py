@@ -360,6 +360,7 @@ def build_team(
                     goal_r=None if law_spec.goal is None else law_spec.goal.r,
                     Q_r_goal=law_spec.Q_r_goal,
                     switch=BranchSwitch(**law_spec.switch.model_dump()),
+                    one_hop=spec.wheeled_law == "one_hop",
                     field=where,
                 )
             except ConfigurationError as error:

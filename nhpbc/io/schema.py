@@ -462,6 +462,13 @@ class GraphSpec(_Strict):
     require_connected: bool = Field(
         True, description="refuse a disconnected graph (false: separate groups, e.g. pairs)"
     )
+    wheeled_law: Literal["one_hop", "neighbours_frozen"] = Field(
+        "one_hop",
+        description=(
+            "team law of wheeled members: one_hop (each sends its steering vector with z; "
+            "Σ H_d + V_c never rises) or neighbours_frozen (the earlier law, not passive)"
+        ),
+    )
 
 
 class VelocityDependentSpec(_Strict):

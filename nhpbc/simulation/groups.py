@@ -125,7 +125,9 @@ class AgentGroup(ABC):
         return None
 
     @abstractmethod
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [N, m] of every member.
 
         Args:
@@ -134,7 +136,18 @@ class AgentGroup(ABC):
             z: every team agent's z [N_team, ℓ] (rows of agents without one
                 are NaN); a member reads only its neighbours' rows.
             t: time [s].
+            b: every team agent's steering vector [N_team, ℓ] (zero rows for
+                agents that send none; None: nobody sends one), sent with z
+                (:meth:`steering`); a member reads only its neighbours' rows.
         """
+
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """The members' steering vectors b = Ψ_sᵀ A_s Q_r v_ω [N, ℓ], sent with z.
+
+        None when no member sends one (only wheeled members under the one-hop
+        law do, docs/theory.md §9.6).
+        """
+        return None
 
     # -- modes -----------------------------------------------------------------
 
@@ -241,6 +254,13 @@ class NetworkArrays:
             u = np.where(self.has_leader[:, None], u + pull, u)
         return u
 
+    def pull(self, b_team: Array) -> Array:
+        """Σ_j W_ij b_j [N, ℓ] from the team's steering vectors b [N_team, ℓ] (neighbours' rows)."""
+        pull = np.zeros((self.source.shape[0], self.dim))
+        for j in range(self.source.shape[1]):
+            pull = pull + np.einsum("nab,nb->na", self.weight[:, j], b_team[self.source[:, j]])
+        return pull
+
 
 #: Largest number of mode changes accepted at one instant (guards that keep
 #: firing after a transition are a controller bug, not a result).
@@ -310,10 +330,25 @@ class PerAgentGroup(AgentGroup):
             return None
         return self.controller.compute_cooperative_variable(state.q)[None, :]
 
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """[1, ℓ]: the controller's steering vector (None if it sends none)."""
+        send = getattr(self.controller, "compute_steering", None)
+        if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
+            return None
+        return np.asarray(send(state, modes[0], self.neighbour_z(z)), dtype=float)[None, :]
+
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [1, m] from the controller."""
         if self.cooperative:
-            tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+            if b is None:
+                tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+            else:
+                steering = {name: b[j] for name, j in self._neighbours}
+                tau = self.controller.compute_input(
+                    state, modes[0], self.neighbour_z(z), neighbour_steering=steering
+                )
         else:
             tau = self.controller.compute_input(state, modes[0])
         return np.asarray(tau, dtype=float)[None, :]
@@ -436,6 +471,7 @@ class FamilyGroup(AgentGroup):
         )
         self.guard_names = tuple(self.agents[0].controller.guard_names)
         self._u: Array | None = None
+        self._pull: Array | None = None
 
     def attach_avoidance(self, avoidance: Any) -> None:
         """Nothing to do: a member's law reads its sensed repulsion itself.
@@ -471,11 +507,22 @@ class FamilyGroup(AgentGroup):
         assert self.network is not None and z is not None
         return self.network.compute(z[self.members], z)
 
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
+        send = getattr(self.controller, "compute_team_steering", None)
+        if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
+            return None
+        return send(state, modes, self._network_input(state, z))  # type: ignore[no-any-return]
+
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [N, m] from the law (team members: with their network input)."""
         if self.cooperative:
+            assert self.network is not None
             self._u = self._network_input(state, z)
-            return self.controller.compute_team_input(state, modes, self._u)  # type: ignore[no-any-return]
+            self._pull = None if b is None else self.network.pull(b)
+            return self.controller.compute_team_input(state, modes, self._u, self._pull)  # type: ignore[no-any-return]
         return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
 
     def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:

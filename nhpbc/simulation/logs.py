@@ -310,8 +310,10 @@ def record_continuous(team: Team, run: ContinuousRun) -> SimulationResult:
         )
         if avoidance is not None:
             team.sense_groups(groups, states, sample.t, margin)  # type: ignore[arg-type]
+        live_modes = [sample.modes[g] for g, state in enumerate(states) if state is not None]
+        b = team.steering_array([gr for gr, _ in live], [st for _, st in live], live_modes, z)
         taus = [
-            None if state is None else group.inputs(state, sample.modes[g], z, sample.t)
+            None if state is None else group.inputs(state, sample.modes[g], z, sample.t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
         recorder.record(sample.t, states, taus, sample.modes, sample.segments, z)

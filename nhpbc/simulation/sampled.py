@@ -62,8 +62,9 @@ def run_sampled(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
+        b = team.steering_array(groups, states, modes, z)
         taus = [
-            group.inputs(state, modes[g], z, t)
+            group.inputs(state, modes[g], z, t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
         if logged:

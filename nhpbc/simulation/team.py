@@ -169,6 +169,26 @@ class Team:
                 z[group.members] = group.cooperative_variables(state)
         return z
 
+    def steering_array(
+        self, groups: list[AgentGroup], states: list[Any], modes: list[Any], z: Array | None
+    ) -> Array | None:
+        """Every agent's steering vector b [N, ℓ], sent with its z (zero rows: none sent).
+
+        None when no group sends one: a team without wheeled members under
+        the one-hop law (docs/theory.md §9.6) exchanges z only.
+        """
+        if z is None:
+            return None
+        b: Array | None = None
+        for group, state, mode in zip(groups, states, modes, strict=True):
+            rows = group.steering(state, mode, z)
+            if rows is None:
+                continue
+            if b is None:
+                b = np.zeros((len(self.agents), self.dim))
+            b[group.members] = rows
+        return b
+
     def sense_groups(
         self, groups: list[AgentGroup], states: list[Any], t: float | None, margin: float
     ) -> None:
@@ -210,8 +230,9 @@ class Team:
         z = self.cooperative_array(groups, states)
         if self.avoidance is not None:
             self.sense_groups(groups, states, None, 0.0)
+        b = self.steering_array(groups, states, modes, z)
         return [
-            group.inputs(state, modes[g], z, t)
+            group.inputs(state, modes[g], z, t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
 
@@ -341,7 +362,7 @@ def _probe(group: FamilyGroup, team: Team) -> bool:
         member = agent.model.reduce(agent.q0, x[group.index_p[j]])
         mode = agent.controller.initial_mode(0.0, member)
         if u is not None:
-            own = agent.controller.compute_team_input(member, mode, u[j])  # type: ignore[attr-defined]
+            own = agent.controller.compute_team_input(member, mode, u[j], None)  # type: ignore[attr-defined]
         else:
             own = agent.controller.compute_input(member, mode)
         scale = 1.0 + float(np.max(np.abs(own)))

@@ -164,8 +164,16 @@ class CooperativeController(Controller):
         z, _ = self.variable.compute(state.q)
         return self.coupling.compute_input(z, neighbour_z)
 
-    def compute_team_input(self, state: ReducedState, mode: Any, u: Array) -> Array:
-        """τ [..., m]: the local law plus the network term for the network input u [..., ℓ]."""
+    def compute_team_input(
+        self, state: ReducedState, mode: Any, u: Array, pull: Array | None = None
+    ) -> Array:
+        """τ [..., m]: the local law plus the network term for the network input u [..., ℓ].
+
+        ``pull`` [..., ℓ] is Σ_j W_ij b_j from wheeled neighbours under the
+        one-hop law (docs/theory.md §9.6): -∂(Σ_k V_dr,k)/∂z_i, added to u.
+        """
+        if pull is not None:
+            u = u + pull
         _, Psi = self.variable.compute(state.q)
         z_dot = mtv(Psi, state.qdot)
         M_d = self.law.desired_kinetic(state).M_d
@@ -183,12 +191,21 @@ class CooperativeController(Controller):
         return self.law.compute_guards(t, state, mode)
 
     def compute_input(
-        self, state: ReducedState, mode: Any = None, neighbour_z: Mapping[str, Array] | None = None
+        self,
+        state: ReducedState,
+        mode: Any = None,
+        neighbour_z: Mapping[str, Array] | None = None,
+        neighbour_steering: Mapping[str, Array] | None = None,
     ) -> Array:
-        """τ_i from the agent's own state and its neighbours' z."""
+        """τ_i from the agent's own state and its neighbours' z (and steering vectors b_j)."""
         if neighbour_z is None:
             raise TypeError("a team agent's input needs its neighbours' z")
-        return self.compute_team_input(state, mode, self.compute_network_input(state, neighbour_z))
+        pull = (
+            None if neighbour_steering is None else self.coupling.compute_pull(neighbour_steering)
+        )
+        return self.compute_team_input(
+            state, mode, self.compute_network_input(state, neighbour_z), pull
+        )
 
     def attach_repulsion(
         self, repulsion: Any, gyroscopic: float = 0.0, reference: float = 1.0

@@ -102,6 +102,28 @@ class LocalCoupling:
             u = u + self.leader.gain @ (self.leader.target - z_own)
         return u
 
+    def compute_pull(self, neighbour_steering: Mapping[str, Array]) -> Array:
+        """Σ_{j ∈ N_i} W_ij b_j: the neighbours' steering vectors as a network input [ℓ].
+
+        b_j = Ψ_s,jᵀ a_j is what a wheeled neighbour sends with its z (zero
+        for the others, which may be left out); it is -∂V_dr,j/∂z_i mapped
+        back through W (docs/theory.md §9.6).
+
+        Raises:
+            KeyError: an agent that is not a neighbour is given.
+        """
+        extra = set(neighbour_steering) - set(self.neighbour_names)
+        if extra:
+            raise KeyError(f"{self.agent} was given messages of non-neighbours {sorted(extra)}")
+        pull: Array | None = None
+        for name, weight, _ in self.neighbours:
+            if name in neighbour_steering:
+                term = weight @ np.asarray(neighbour_steering[name], dtype=float)
+                pull = term if pull is None else pull + term
+        if pull is None:
+            return np.zeros(self.stiffness().shape[0])
+        return pull
+
     def stiffness(self) -> Array:
         """-∂u_i/∂z_i = Σ W_ij + K_L (the Hessian of V_c in z_i)."""
         dim = self.neighbours[0][1].shape[0] if self.neighbours else self.leader.gain.shape[0]  # type: ignore[union-attr]

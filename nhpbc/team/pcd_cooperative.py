@@ -15,10 +15,14 @@ V_dr = ½ gᵀ A_s Q_r A_sᵀ g (paper eq. vomegavds), so that the heading turns
 towards what the network asks while D_sᵀ g drives along it. The law is the
 IDA-PBC law of the agent with V_d = V_c + V_dr and the full gradient.
 
-Known limit (documented, measured): V_dr depends on the neighbours' z through
-g, so Σ H_d,i + V_c is not guaranteed to decrease for teams with wheeled
-agents: the rate gets a cross term ∂V_dr,i/∂z_j ż_j that no agent damps. The
-summary's ``team.lyapunov_max_increase`` reports what happens.
+V_dr depends on the neighbours' z through g. Under the one-hop law (the
+default, docs/theory.md §9.6) the agent sends its steering vector
+b = Ψ_sᵀ A_s Q_r A_sᵀ g with z (:meth:`PcdCooperativeController.compute_team_steering`),
+and adds its neighbours' pull -Ψ_s Σ_k W_ik b_k = Σ_k ∂V_dr,k/∂s to its
+s-gradient, so every agent descends Φ = V_c + Σ_k V_dr,k and Σ H_d,i + V_c
+never rises. With ``one_hop=False`` (the earlier law, not passive) the rate
+keeps a cross term ∂V_dr,i/∂z_j ż_j that no agent damps; the summary's
+``team.lyapunov_max_increase`` reports what happens.
 """
 
 from __future__ import annotations
@@ -99,6 +103,7 @@ class PcdCooperativeController(Controller):
         goal_r: npt.ArrayLike | None = None,
         Q_r_goal: npt.ArrayLike | None = None,
         switch: BranchSwitch | None = None,
+        one_hop: bool = True,
         field: str = "controller",
     ) -> None:
         """Build the law (block-diagonal M_d and damping as in PCD).
@@ -107,9 +112,16 @@ class PcdCooperativeController(Controller):
         ‖ṡ‖ < ṡ^d (in a team s* is unknown, so the switch tests the network
         gradient g instead of ‖s - s*‖; ``switch.position_threshold`` is then
         a force [N]).
+
+        ``one_hop`` (default): the agent sends its steering vector b with z
+        and descends Φ = V_c + Σ_k V_dr,k, adding its neighbours' pull to the
+        s-gradient (docs/theory.md §9.6), so Σ H_d + V_c never rises. False:
+        the earlier law, which treats the neighbours as frozen and is not
+        passive (docs/theory.md §9.5).
         """
         model.check_pcd_class()
         self.model = model
+        self.one_hop = bool(one_hop)
         self.coupling = coupling
         self.variable = variable
         n_free = model.n_s - model.k
@@ -178,11 +190,19 @@ class PcdCooperativeController(Controller):
         holding = np.asarray(mode) == HOLD
         return holding if np.any(holding) else None
 
-    def compute_potential_gradient(self, q: Array, mode: Any, u: Array) -> Array:
-        """∂(V_c + U_i + V_dr)/∂q [..., n], the neighbours' z and the others' geometry fixed."""
+    def compute_potential_gradient(
+        self, q: Array, mode: Any, u: Array, pull: Array | None = None
+    ) -> Array:
+        """∂(V_c + U_i + V_dr)/∂q [..., n], the neighbours' z and the others' geometry fixed.
+
+        ``pull`` [..., ℓ] (one-hop law): Σ_k W_ik b_k, the neighbours'
+        steering vectors; -Ψ_s pull = Σ_k ∂V_dr,k/∂s_i is added to the
+        translation, so the gradient is that of Φ = V_c + Σ_k V_dr,k
+        (docs/theory.md §9.6). V_dr,i itself stays built on g of u alone.
+        """
         model, n_s = self.model, self.model.n_s
         g = self._g(q, u)
-        translation = -mv(self.Psi_s, u)
+        translation = -mv(self.Psi_s, u if pull is None or not self.one_hop else u + pull)
         gradient = np.zeros(g.shape[:-1] + (model.n,))
         if self.repulsion is not None:
             field = self.repulsion.compute_gradient(q)
@@ -222,11 +242,32 @@ class PcdCooperativeController(Controller):
             value = value + self.repulsion.compute_value(q)
         return value
 
+    def compute_team_steering(self, state: ReducedState, mode: Any, u: Array) -> Array:
+        """B = Ψ_sᵀ a, a = A_s Q_r A_sᵀ g [..., ℓ]: what the agent sends with its z.
+
+        Its neighbour i reads W_ik b_k = -∂V_dr,k/∂z_i (docs/theory.md §9.6);
+        zero in branch 2, where V_dr is replaced by the heading goal, and
+        zero under the earlier law (``one_hop`` false), which sends z only.
+        """
+        q = state.q
+        n_s = self.model.n_s
+        A_s = self.model.constraint_matrix_s(q[..., n_s:])
+        lever = mv(A_s, mv(self.Q_r, mtv(A_s, self._g(q, u))))  # [..., n_s]
+        b = mtv(self.Psi_s, lever)
+        if not self.one_hop:
+            return np.zeros_like(b)
+        holding = self._holding(mode)
+        if holding is not None:
+            b = np.where(holding[..., None], 0.0, b)
+        return b  # type: ignore[no-any-return]
+
     # -- the law -------------------------------------------------------------------
 
-    def compute_team_input(self, state: ReducedState, mode: Any, u: Array) -> Array:
-        """τ [..., m] from the agent's own state and its network input u [..., ℓ]."""
-        gradient = self.compute_potential_gradient(state.q, mode, u)
+    def compute_team_input(
+        self, state: ReducedState, mode: Any, u: Array, pull: Array | None = None
+    ) -> Array:
+        """τ [..., m] from the agent's own state, its network input u and its neighbours' pull."""
+        gradient = self.compute_potential_gradient(state.q, mode, u, pull)
         return self.law.compute_input_from_gradient(state, gradient)
 
     def compute_team_energy(self, state: ReducedState, mode: Any, u: Array) -> DesiredEnergy:
@@ -250,14 +291,33 @@ class PcdCooperativeController(Controller):
 
     # -- the per-agent API: neighbours' z by name ------------------------------------
 
-    def compute_input(
-        self, state: ReducedState, mode: Any = None, neighbour_z: Mapping[str, Array] | None = None
+    def compute_steering(
+        self, state: ReducedState, mode: Any, neighbour_z: Mapping[str, Array]
     ) -> Array:
-        """τ_i from the agent's own state and its neighbours' z."""
+        """B_i [ℓ] of :meth:`compute_team_steering` from the neighbours' z (one agent)."""
+        return self.compute_team_steering(
+            state, mode, self.compute_network_input(state.q, neighbour_z)
+        )
+
+    def compute_input(
+        self,
+        state: ReducedState,
+        mode: Any = None,
+        neighbour_z: Mapping[str, Array] | None = None,
+        neighbour_steering: Mapping[str, Array] | None = None,
+    ) -> Array:
+        """τ_i from the agent's own state, its neighbours' z and their steering vectors b_j.
+
+        Without ``neighbour_steering`` the neighbours' pull is zero (as if
+        they sent b = 0).
+        """
         if neighbour_z is None:
             raise TypeError("a team agent's input needs its neighbours' z")
         self._last_u = self.compute_network_input(state.q, neighbour_z)
-        return self.compute_team_input(state, mode, self._last_u)
+        pull = (
+            None if neighbour_steering is None else self.coupling.compute_pull(neighbour_steering)
+        )
+        return self.compute_team_input(state, mode, self._last_u, pull)
 
     def compute_guards(
         self,

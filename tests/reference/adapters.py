@@ -124,9 +124,23 @@ def reference_data(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+def new_data(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` for nhpbc: a team's wheeled members on the reference's law.
+
+    The reference predates the one-hop wheeled team law (docs/theory.md
+    §9.6), nhpbc's default since issue 14; the earlier law is kept as
+    ``graph.wheeled_law: neighbours_frozen`` and compared here. The one-hop
+    law has its own tests (tests/test_wheeled_team_law.py).
+    """
+    data = copy.deepcopy(data)
+    if isinstance(data.get("graph"), dict):
+        data["graph"].setdefault("wheeled_law", "neighbours_frozen")
+    return data
+
+
 def load_pair(data: dict[str, Any]) -> tuple[Any, Any]:
-    """(reference scenario on its per-agent path, nhpbc scenario as given)."""
-    return REFERENCE.load(reference_data(data)), NEW.load(data)
+    """(reference scenario on its per-agent path, nhpbc scenario on the reference's laws)."""
+    return REFERENCE.load(reference_data(data)), NEW.load(new_data(data))
 
 
 def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[Any, Any, Any, Any]:
