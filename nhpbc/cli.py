@@ -289,6 +289,7 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
                 progress=guard,
                 graph=scenario.graph,
                 avoidance=scenario.avoidance,
+                network=scenario.network,
             )
         finally:
             close()

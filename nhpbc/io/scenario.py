@@ -61,6 +61,7 @@ from ..team import (
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
 from . import limits
 from .avoidance_builder import build_avoidance
+from .network_builder import NetworkPlan, build_network
 from .schema import (
     AgentSpec,
     CartPendulumControllerSpec,
@@ -95,6 +96,7 @@ class Scenario:
     source: Path | None = None
     graph: CommunicationGraph | None = None
     avoidance: Avoidance | None = None
+    network: NetworkPlan | None = None
 
     @property
     def name(self) -> str:
@@ -232,6 +234,9 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
     avoidance = None
     if spec.avoidance is not None:
         avoidance = build_avoidance(spec.avoidance, agents, base)
+    network = None
+    if spec.network is not None:
+        network = build_network(spec.network, spec.graph, graph, agents, spec.control_rate)
     return Scenario(
         spec=spec,
         agents=agents,
@@ -239,6 +244,7 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
         tolerances=spec.tolerances,
         graph=graph,
         avoidance=avoidance,
+        network=network,
     )
 
 

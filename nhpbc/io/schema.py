@@ -11,7 +11,7 @@ finite (:mod:`nhpbc.io.limits`) are the fields' bounds here.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
@@ -424,6 +424,66 @@ class TolerancesSpec(_Strict):
     )
 
 
+_DELAY = (
+    "delay [s]: a number (constant), {uniform: [lo, hi]} (independent per message) or "
+    "{random_walk: {start, step, min, max}}"
+)
+_LOSS = (
+    "loss: a probability per message in [0, 1), or {burst: {p_enter, p_leave}} (Gilbert–Elliott)"
+)
+
+
+class LinkNetworkSpec(_Strict):
+    """Settings of one direction of an edge (overrides the edge's and the section's)."""
+
+    rate: float | None = Field(None, description="send rate [Hz]")
+    delay: float | dict[str, Any] | None = Field(None, description=_DELAY)
+    loss: float | dict[str, Any] | None = Field(None, description=_LOSS)
+    impedance: float | None = Field(None, description="wave impedance b of the scattering channel")
+    timeout: float | None = Field(None, description="silence after which the edge is dropped [s]")
+
+
+class EdgeNetworkSpec(LinkNetworkSpec):
+    """An edge's network settings; ``tail_to_head`` / ``head_to_tail`` for one direction."""
+
+    channel: Literal["direct", "scattering"] | None = Field(None, description="channel of the edge")
+    tail_to_head: LinkNetworkSpec | None = None
+    head_to_tail: LinkNetworkSpec | None = None
+
+
+class AgentFailureSpec(_Strict):
+    """An agent's radio fails: it sends and receives nothing from ``at`` on."""
+
+    agent: str
+    at: float = Field(description="time of the failure [s]")
+
+
+class EdgeFailureSpec(_Strict):
+    """An edge loses every message sent in [at, until) (both directions)."""
+
+    edge: list[str] = Field(description="[A, B]: the edge's two agents")
+    at: float = Field(description="start of the outage [s]")
+    until: float | None = Field(None, description="end of the outage [s] (null: never)")
+
+
+class NetworkSpec(_Strict):
+    """Delays, loss, failures and the channel between team agents (docs/teams.md)."""
+
+    rate: float | None = Field(None, description="send rate [Hz] (default: the control rate)")
+    delay: float | dict[str, Any] = Field(0.0, description=_DELAY)
+    loss: float | dict[str, Any] = Field(0.0, description=_LOSS)
+    channel: Literal["direct", "scattering"] = Field(
+        "direct",
+        description="direct: the receiver holds the newest z; scattering: wave variables",
+    )
+    impedance: float = Field(1.0, description="wave impedance b > 0 of the scattering channel")
+    failures: list[AgentFailureSpec | EdgeFailureSpec] = Field(default_factory=list)
+    timeout: float | None = Field(
+        1.0, description="silence after which a receiver drops the edge [s] (null: never)"
+    )
+    seed: int = Field(0, description="seed of every random draw of the network")
+
+
 class EdgeSpec(_Strict):
     """An undirected edge: z_head - z_tail → offset, with weight W."""
 
@@ -431,6 +491,9 @@ class EdgeSpec(_Strict):
     head: str
     weight: Gain = Field(1.0, description="W [ℓ, ℓ] (scalar = multiple of I)")
     offset: float | list[float] = Field(0.0, description="r [ℓ] (scalar = same on every axis)")
+    network: EdgeNetworkSpec | None = Field(
+        None, description="this edge's network settings (override the network section)"
+    )
 
 
 class TopologySpec(_Strict):
@@ -581,6 +644,9 @@ class ScenarioSpec(_Strict):
     graph: GraphSpec | None = Field(None, description="communication graph of a team")
     avoidance: AvoidanceSpec | None = Field(
         None, description="inter-agent collision avoidance (APF on FCL distances)"
+    )
+    network: NetworkSpec | None = Field(
+        None, description="delays, loss and failures between team agents (sampled runs)"
     )
 
     @field_validator("name")

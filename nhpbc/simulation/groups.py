@@ -141,6 +141,11 @@ class AgentGroup(ABC):
                 (:meth:`steering`); a member reads only its neighbours' rows.
         """
 
+    def attach_network(self, network: Any) -> None:
+        """Read the neighbours' messages from a simulated network (team members only)."""
+        if self.cooperative:
+            raise NotImplementedError(f"{type(self).__name__} cannot read a network")
+
     def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
         """The members' steering vectors b = Ψ_sᵀ A_s Q_r v_ω [N, ℓ], sent with z.
 
@@ -242,23 +247,65 @@ class NetworkArrays:
                 self.leader_target[i] = coupling.leader.target
             self.stiffness[i] = coupling.stiffness()
         self.any_leader = bool(np.any(self.has_leader))
+        self.receivers = [index[c.agent] for c in couplings]
+        self.net: Any = None
+        self.link: npt.NDArray[np.int64] | None = None
 
-    def compute(self, z_own: Array, z_team: Array) -> Array:
-        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ]."""
+    def attach(self, network: Any) -> None:
+        """Read the neighbours' z from what ``network`` delivered, not from the team's z.
+
+        A member then sums only the links its receiver holds as active (a
+        silent neighbour's edge is dropped, docs/teams.md); the network's
+        ``held`` rows carry z, then the steering vector b when the law sends one.
+        """
+        self.net = network
+        self.link = network.link_table(self.receivers, self.source)
+
+    def _received(self, j: int, start: int) -> tuple[npt.NDArray[np.bool_], Array]:
+        """(active [N], values [N, ℓ]) of neighbour slot j from the held messages at ``start``."""
+        assert self.link is not None
+        link = self.link[:, j]
+        ok = link >= 0
+        safe = np.where(ok, link, 0)
+        active = ok & self.net.active[safe]
+        return active, self.net.held[safe, start : start + self.dim]
+
+    def compute(self, z_own: Array, z_team: Array | None) -> Array:
+        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ] (or the network's)."""
         u = np.zeros_like(z_own)
         for j in range(self.source.shape[1]):
-            error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
+            if self.net is not None:
+                active, seen = self._received(j, 0)
+                error = np.where(active[:, None], seen - z_own + self.offset[:, j], 0.0)
+            else:
+                assert z_team is not None
+                error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
             u = u + np.einsum("nab,nb->na", self.weight[:, j], error)
         if self.any_leader:
             pull = np.einsum("nab,nb->na", self.leader_gain, self.leader_target - z_own)
             u = np.where(self.has_leader[:, None], u + pull, u)
         return u
 
-    def pull(self, b_team: Array) -> Array:
-        """Σ_j W_ij b_j [N, ℓ] from the team's steering vectors b [N_team, ℓ] (neighbours' rows)."""
+    def pull(self, b_team: Array | None) -> Array | None:
+        """Σ_j W_ij b_j [N, ℓ] from the team's steering vectors b [N_team, ℓ] (neighbours' rows).
+
+        With a network attached, b_j is what the receiver holds from j (after
+        z in the message); None when nobody sends one.
+        """
+        if self.net is not None:
+            if self.net.width < 2 * self.dim:
+                return None
+        elif b_team is None:
+            return None
         pull = np.zeros((self.source.shape[0], self.dim))
         for j in range(self.source.shape[1]):
-            pull = pull + np.einsum("nab,nb->na", self.weight[:, j], b_team[self.source[:, j]])
+            if self.net is not None:
+                active, seen = self._received(j, self.dim)
+                b = np.where(active[:, None], seen, 0.0)
+            else:
+                assert b_team is not None
+                b = b_team[self.source[:, j]]
+            pull = pull + np.einsum("nab,nb->na", self.weight[:, j], b)
         return pull
 
 
@@ -296,6 +343,23 @@ class PerAgentGroup(AgentGroup):
         self._q = self.index_q[0]
         self._p = self.index_p[0]
         self.guard_names = tuple(agent.controller.guard_names)
+        self._index = index
+        # With a simulated network: the member's coupling as arrays, read from the links.
+        self._arrays: NetworkArrays | None = None
+        self._u: Array | None = None
+
+    def attach_network(self, network: Any) -> None:
+        """Read the neighbours' messages from ``network`` (through the team law's array API)."""
+        if not self.cooperative:
+            return
+        dim = network.dim
+        self._arrays = NetworkArrays([self.controller.coupling], self._index, dim)
+        self._arrays.attach(network)
+
+    def _received_input(self, state: Any, z: Array | None) -> Array:
+        assert self._arrays is not None
+        own = self.controller.compute_cooperative_variable(state.q)[None, :]
+        return self._arrays.compute(own, None)[0]  # type: ignore[no-any-return]
 
     def evaluate(self, x: Array) -> Any:
         """The agent's reduced state."""
@@ -335,12 +399,23 @@ class PerAgentGroup(AgentGroup):
         send = getattr(self.controller, "compute_steering", None)
         if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
             return None
+        if self._arrays is not None:
+            u = self._received_input(state, z)
+            b = self.controller.compute_team_steering(state, modes[0], u)
+            return np.asarray(b, dtype=float)[None, :]
         return np.asarray(send(state, modes[0], self.neighbour_z(z)), dtype=float)[None, :]
 
     def inputs(
         self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
     ) -> Array:
         """τ [1, m] from the controller."""
+        if self._arrays is not None:
+            self._u = self._received_input(state, z)
+            pull = self._arrays.pull(None)
+            tau = self.controller.compute_team_input(
+                state, modes[0], self._u, None if pull is None else pull[0]
+            )
+            return np.asarray(tau, dtype=float)[None, :]
         if self.cooperative:
             if b is None:
                 tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
@@ -355,6 +430,10 @@ class PerAgentGroup(AgentGroup):
 
     def _guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
         """The controller's guards (a team member's also see its neighbours' z)."""
+        if self._arrays is not None:
+            return self.controller.compute_team_guards(
+                t, state, mode, self._received_input(state, z)
+            )
         if self.cooperative:
             return self.controller.compute_guards(t, state, mode, self.neighbour_z(z))
         return self.controller.compute_guards(t, state, mode)
@@ -406,6 +485,9 @@ class PerAgentGroup(AgentGroup):
 
     def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
         """([H_d], [V_d])."""
+        if self._arrays is not None and self._u is not None:
+            energy = self.controller.compute_team_energy(state, modes[0], self._u)
+            return np.array([energy.H_d]), np.array([energy.V_d])
         energy = self.controller.compute_energy(state, modes[0])
         return np.array([energy.H_d]), np.array([energy.V_d])
 
@@ -503,9 +585,16 @@ class FamilyGroup(AgentGroup):
             return None
         return self.controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]
 
+    def attach_network(self, network: Any) -> None:
+        """The members read their neighbours' z (and b) from ``network``'s held messages."""
+        if self.network is not None:
+            self.network.attach(network)
+
     def _network_input(self, state: Any, z: Array | None) -> Array:
-        assert self.network is not None and z is not None
-        return self.network.compute(z[self.members], z)
+        assert self.network is not None
+        if z is not None:
+            return self.network.compute(z[self.members], z)
+        return self.network.compute(self.controller.compute_cooperative_variable(state.q), None)
 
     def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
         """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
@@ -521,7 +610,7 @@ class FamilyGroup(AgentGroup):
         if self.cooperative:
             assert self.network is not None
             self._u = self._network_input(state, z)
-            self._pull = None if b is None else self.network.pull(b)
+            self._pull = self.network.pull(b)
             return self.controller.compute_team_input(state, modes, self._u, self._pull)  # type: ignore[no-any-return]
         return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
 

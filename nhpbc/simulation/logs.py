@@ -26,8 +26,19 @@ Array = npt.NDArray[np.float64]
 class Recorder:
     """Preallocated logs of a run, one block of arrays per group: the one log writer."""
 
-    def __init__(self, team: Team, groups: list[AgentGroup], rows: int) -> None:
+    def __init__(
+        self, team: Team, groups: list[AgentGroup], rows: int, network: Any = None
+    ) -> None:
         self.team = team
+        self.network = network
+        if network is not None:
+            links = len(network.links)
+            self.net_seen = np.full((rows, links, network.dim), np.nan)
+            self.net_active = np.zeros((rows, links), dtype=bool)
+            self.net_age = np.full((rows, links), np.nan)
+            self.net_lost = np.zeros((rows, links), dtype=np.int64)
+            self.net_sent = np.zeros((rows, links), dtype=np.int64)
+            self.net_energy = np.zeros(rows)
         self.groups = groups
         self.rows = rows
         self.row = 0
@@ -117,6 +128,17 @@ class Recorder:
                 value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
             self.coupling[row] = value
             self.edge_errors[row] = np.linalg.norm(e, axis=1)
+        network = self.network
+        if network is not None:
+            seen = np.where(
+                (network.held_seq >= 0)[:, None], network.held[:, : network.dim], np.nan
+            )
+            self.net_seen[row] = seen
+            self.net_active[row] = network.active
+            self.net_age[row] = network.age(t)
+            self.net_lost[row] = network.counts.lost
+            self.net_sent[row] = network.counts.sent
+            self.net_energy[row] = network.stored_energy()
         avoidance = self.team.avoidance
         if avoidance is not None:
             for c in avoidance.contacts:
@@ -171,13 +193,36 @@ class Recorder:
             avoidance_entry = avoidance_log(
                 team, self.min_distance[:rows], {k: v[:rows] for k, v in self.pair_logs.items()}
             )
+        network_entry = None
+        if self.network is not None:
+            network_entry = network_log(self.network, self.team.network_plan, self, rows)
         return SimulationResult(
             t=self.t[:rows].copy(),
             agents=logs,
             events=events,
             team=team_entry,
             avoidance=avoidance_entry,
+            network=network_entry,
         )
+
+
+def network_log(network: Any, plan: Any, recorder: Recorder, rows: int) -> Any:
+    """The run's :class:`~nhpbc.network.simulated.NetworkLog`."""
+    from ..network.simulated import NetworkLog
+
+    return NetworkLog(
+        links=list(network.links),
+        seen=recorder.net_seen[:rows],
+        active=recorder.net_active[:rows],
+        age=recorder.net_age[:rows],
+        lost=recorder.net_lost[:rows],
+        sent=recorder.net_sent[:rows],
+        counts=network.counts,
+        channel=list(plan.channels),
+        energy=recorder.net_energy[:rows],
+        failed_at=dict(plan.agent_failures),
+        guarantee=plan.guarantee,
+    )
 
 
 def team_log(

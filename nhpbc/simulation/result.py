@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -136,3 +137,5 @@ class SimulationResult:
     rhs_evaluations: int = 0
     team: TeamLog | None = None
     avoidance: AvoidanceLog | None = None
+    #: What the simulated network did (:class:`~nhpbc.network.simulated.NetworkLog`).
+    network: Any = None

@@ -34,7 +34,8 @@ def run_sampled(
     rows = len(range(0, steps + 1, log_every)) + (1 if steps % log_every else 0)
     h = period / options.substeps
     groups = team.build_groups(options.batch)
-    recorder = Recorder(team, groups, rows)
+    network = team.make_network(groups, period)
+    recorder = Recorder(team, groups, rows, network)
     x = team.initial_state()
     events: list[SwitchEvent] = []
     states = [group.evaluate(x) for group in groups]
@@ -54,6 +55,13 @@ def run_sampled(
             failure, failed_at = f"{team.agents[bad].name}: state became non-finite or unbounded", t
             break
         z = team.cooperative_array(groups, states)
+        if network is not None:
+            # Each agent sends its z (and b, computed from what it holds), then
+            # receives what has arrived; the laws read only what was received.
+            assert z is not None
+            b_sent = team.steering_array(groups, states, modes, z)
+            network.send(step, t, team.message_values(z, b_sent, network.width))
+            network.deliver(t)
         # Sense first: the guards and the law see the others where they are now.
         logged = step % log_every == 0 or step == steps
         team.sense_groups(groups, states, t, margin if logged else 0.0)
@@ -62,7 +70,7 @@ def run_sampled(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
-        b = team.steering_array(groups, states, modes, z)
+        b = None if network is not None else team.steering_array(groups, states, modes, z)
         taus = [
             group.inputs(state, modes[g], z, t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))

@@ -56,6 +56,7 @@ def simulate(
     progress: ProgressCallback | None = None,
     graph: Any = None,
     avoidance: Any = None,
+    network: Any = None,
 ) -> SimulationResult:
     """Simulate the closed loop of every agent.
 
@@ -71,6 +72,10 @@ def simulate(
             agents, in the same order: distances are sensed before each
             evaluation of the laws (the repulsion of agents that react) and
             logged (``result.avoidance``).
+        network: the built ``network:`` section
+            (:class:`~nhpbc.io.network_builder.NetworkPlan`): the agents then
+            read their neighbours' messages through delayed, lossy links
+            (sampled runs only; ``result.network``).
 
     Returns:
         The logs on the grid ``0, 1/log_rate, ..., duration``. A run whose
@@ -82,8 +87,10 @@ def simulate(
         raise ConfigurationError("agents", "agent names must be unique")
     if avoidance is not None and list(avoidance.names) != names:
         raise ConfigurationError("avoidance", "the avoidance layer's agents differ from the run's")
-    team = Team(agents, options, avoidance, graph)
+    team = Team(agents, options, avoidance, graph, network)
     start = time.perf_counter()
+    if network is not None and options.control_rate is None:
+        raise ConfigurationError("network", "a simulated network needs a sampled run")
     if options.control_rate is None:
         run = run_continuous(team, options, progress)
         result = record_continuous(team, run)

@@ -33,10 +33,13 @@ class Team:
         options: SimulationOptions,
         avoidance: Any = None,
         graph: Any = None,
+        network: Any = None,
     ) -> None:
         self.agents = list(agents)
         self.avoidance = avoidance
         self.graph = graph
+        #: The built ``network:`` section (:class:`~nhpbc.io.network_builder.NetworkPlan`), if any.
+        self.network_plan = network
         # Closest approach per pair seen at true trajectory points: (distance, t).
         self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
         self.max_position = options.max_position
@@ -188,6 +191,47 @@ class Team:
                 b = np.zeros((len(self.agents), self.dim))
             b[group.members] = rows
         return b
+
+    @property
+    def sends_steering(self) -> bool:
+        """Some member sends a steering vector with its z (wheeled, one-hop law)."""
+        return any(
+            getattr(self.agents[i].controller, "one_hop", False)
+            and hasattr(self.agents[i].controller, "compute_team_steering")
+            for i in self.cooperative
+        )
+
+    def make_network(self, groups: list[AgentGroup], period: float) -> Any:
+        """The simulated network of the plan, attached to the groups (None without a plan)."""
+        plan = self.network_plan
+        if plan is None:
+            return None
+        from ..network.simulated import SimulatedNetwork
+
+        dim = self.dim
+        width = 2 * dim if self.sends_steering else dim
+        network = SimulatedNetwork(
+            plan.links,
+            [agent.name for agent in self.agents],
+            dim,
+            width,
+            period,
+            plan.seed,
+            plan.agent_failures,
+        )
+        for group in groups:
+            group.attach_network(network)
+        return network
+
+    def message_values(self, z: Array, b: Array | None, width: int) -> Array:
+        """Every agent's outgoing message [N, width]: z, then b when the law sends one."""
+        if width == z.shape[1]:
+            return np.nan_to_num(z)
+        values = np.zeros((z.shape[0], width))
+        values[:, : z.shape[1]] = np.nan_to_num(z)
+        if b is not None:
+            values[:, z.shape[1] : 2 * z.shape[1]] = b
+        return values
 
     def sense_groups(
         self, groups: list[AgentGroup], states: list[Any], t: float | None, margin: float
