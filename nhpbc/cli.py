@@ -393,6 +393,19 @@ def _report(summary: dict[str, Any], output: Path, figures: bool = True) -> None
             f"  team: {verdict}; Σ H_d + V_c from {team['lyapunov_initial']:.4g} to "
             f"{team['lyapunov_final']:.4g}, largest rise {team['lyapunov_max_increase']:.3g}"
         )
+    if "network" in summary:
+        network = summary["network"]
+        print(f"  network: {network['guarantee']}")
+        for key, directions in network["edges"].items():
+            for direction, c in directions.items():
+                delay = "" if c["mean_delay"] is None else f", delay mean {c['mean_delay']:.3g} s"
+                delay += "" if c["max_delay"] is None else f" max {c['max_delay']:.3g} s"
+                print(
+                    f"    {key} {direction}: sent {c['sent']}, delivered {c['delivered']}, "
+                    f"lost {c['lost']}{delay}"
+                )
+        for name, at in network["failed"].items():
+            print(f"    {name} failed at {at:g} s")
     written = "summary.json, trajectory.npz" + (", figures/" if figures else "")
     written += ", scene.html" if (output / "scene.html").is_file() else ""
     print(f"  results in {output}/ ({written})")

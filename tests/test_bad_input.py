@@ -90,8 +90,120 @@ def _text(text: str) -> Callable[[dict], str]:
     return lambda d: text
 
 
+#: A small team of two point masses (sampled) for the network cases.
+TEAM: dict[str, Any] = {
+    "name": "bad_network_base",
+    "duration": 0.5,
+    "control_rate": 100.0,
+    "agents": [
+        {
+            "name": name,
+            "model": {"type": "point_mass", "mass": 1.0, "dim": 1},
+            "initial": {"q": [q]},
+            "controller": {"type": "passive", "K_v": 2.0},
+        }
+        for name, q in (("a", 0.0), ("b", 1.0))
+    ],
+    "graph": {
+        "edges": [{"tail": "a", "head": "b", "weight": 1.0, "offset": 0.5}],
+        "leaders": [{"agent": "b", "gain": 1.0, "target": 1.0}],
+    },
+    "network": {"delay": 0.05},
+}
+
+
+def _team(network: dict | None = None, edge: dict | None = None, wheeled: bool = False) -> Any:
+    """A mutation: the data becomes :data:`TEAM` with these network settings."""
+
+    def mutate(d: dict) -> None:
+        d.clear()
+        d.update(copy.deepcopy(TEAM))
+        if network is not None:
+            d["network"].update(network)
+        if edge is not None:
+            d["graph"]["edges"][0]["network"] = edge
+        if wheeled:
+            d["agents"][1] = {
+                "name": "b",
+                "model": {"type": "differential_drive", "mass": 2.0, "inertia": 0.1},
+                "initial": {"q": [1.0, 0.0, 0.0]},
+                "controller": {"type": "pcd_ida_pbc", "Q_r": 1.0, "reduced_damping": [2.0, 0.5]},
+                "cooperative": {"point": [0.0, 0.0]},
+            }
+            d["agents"][0]["model"]["dim"] = 2
+            d["agents"][0]["initial"]["q"] = [0.0, 0.0]
+            d["graph"]["edges"][0]["offset"] = [0.5, 0.0]
+            d["graph"]["leaders"][0]["target"] = [1.0, 0.0]
+
+    return mutate
+
+
+NETWORK_CASES = [
+    pytest.param(
+        _team({"delay": -0.1}), "network.delay", ["must not be negative"], id="net-negative-delay"
+    ),
+    pytest.param(
+        _team({"delay": {"uniform": [0.2, 0.1]}}),
+        "network.delay.uniform",
+        ["below lo"],
+        id="net-uniform-reversed",
+    ),
+    pytest.param(
+        _team({"rate": -10.0}), "network.rate", ["must be positive"], id="net-negative-rate"
+    ),
+    pytest.param(
+        _team({"rate": 30.0}), "network.rate", ["does not divide"], id="net-rate-not-divisor"
+    ),
+    pytest.param(_team({"loss": 1.0}), "network.loss", ["[0, 1)"], id="net-loss-one"),
+    pytest.param(
+        _team({"loss": -0.1}), "network.loss", ["must not be negative"], id="net-loss-negative"
+    ),
+    pytest.param(
+        _team({"loss": {"burst": {"p_enter": 0.1, "p_leave": 0.0}}}),
+        "network.loss.burst.p_leave",
+        ["must be positive"],
+        id="net-burst-never-leaves",
+    ),
+    pytest.param(
+        _team({"channel": "scattering", "impedance": 0.0}),
+        "network.impedance",
+        ["must be positive"],
+        id="net-impedance-zero",
+    ),
+    pytest.param(
+        _team(edge={"head_to_tail": {"delay": -1.0}}),
+        "graph.edges[0].network.head_to_tail.delay",
+        ["must not be negative"],
+        id="net-edge-direction-negative-delay",
+    ),
+    pytest.param(
+        _team({"failures": [{"agent": "zed", "at": 1.0}]}),
+        "network.failures[0].agent",
+        ["zed"],
+        id="net-failure-unknown-agent",
+    ),
+    pytest.param(
+        _team({"failures": [{"edge": ["a", "c"], "at": 1.0}]}),
+        "network.failures[0].edge",
+        ["[a, b]"],
+        id="net-failure-edge-not-in-graph",
+    ),
+    pytest.param(
+        _team({"channel": "scattering"}, wheeled=True),
+        "network.channel",
+        ["agent 'b'", "passive (u, ż) port"],
+        id="net-scattering-on-wheeled",
+    ),
+    pytest.param(
+        lambda d: (_team()(d), d.pop("control_rate")),
+        "network",
+        ["sampled run"],
+        id="net-continuous-run",
+    ),
+]
+
 # (mutation, field named at the start of the message, other expected fragments)
-CASES = [
+CASES = NETWORK_CASES + [
     pytest.param(
         _set(lambda d: d, colour="red"),
         "colour",

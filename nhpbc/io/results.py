@@ -46,6 +46,19 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays["team/coupling"] = result.team.coupling
         for key, errors in result.team.edge_errors.items():
             arrays[f"edges/{key}"] = errors
+    network = result.network
+    if network is not None:
+        # Per link: the z its receiver held, whether it used the edge, the age
+        # of what it held, and the messages sent and lost so far.
+        for k, link in enumerate(network.links):
+            base = f"network/{link.edge}/{link.direction}"
+            arrays[f"{base}/z_seen"] = network.seen[:, k]
+            arrays[f"{base}/active"] = network.active[:, k]
+            arrays[f"{base}/age"] = network.age[:, k]
+            arrays[f"{base}/sent"] = network.sent[:, k]
+            arrays[f"{base}/lost"] = network.lost[:, k]
+        if network.energy is not None:
+            arrays["network/channel_energy"] = network.energy
     return arrays
 
 

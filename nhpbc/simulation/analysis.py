@@ -282,6 +282,20 @@ def summarize(
                 ]
             ),
         }
+        dead = set(result.network.failed_at) if result.network is not None else set()
+        if dead:
+            # The edges of an agent whose radio failed cannot settle: the team
+            # is judged on the others (and says which were left out).
+            excluded = sorted(k for k in result.team.edge_errors if dead & set(k.split("--")))
+            team_entry["consensus"] = all(
+                float(errors[-1]) <= tolerances.edge
+                for key, errors in [
+                    *result.team.edge_errors.items(),
+                    *result.team.leader_errors.items(),
+                ]
+                if key not in excluded and key not in dead
+            )
+            team_entry["consensus_excludes"] = excluded
         if not team_entry["consensus"]:
             failed.append("consensus")
             # Members held at rest by another's field: the team is in deadlock.
@@ -299,6 +313,14 @@ def summarize(
                         "the repulsive field of the agents named balance",
                     }
                     failed.append("deadlock")
+    network_entry = None
+    if result.network is not None:
+        network_entry = network_summary(result.network)
+        for name, at in result.network.failed_at.items():
+            entries[name]["failed_at"] = at
+        if team_entry is not None:
+            team_entry["passivity"] = result.network.guarantee
+            team_entry["lyapunov_guaranteed"] = network_entry["guaranteed"]
     avoidance_entry = None
     if result.avoidance is not None:
         avoidance_entry = _avoidance_summary(result, entries)
@@ -318,6 +340,40 @@ def summarize(
         "agents": entries,
         **({} if edges is None else {"edges": edges, "team": team_entry}),
         **({} if avoidance_entry is None else {"avoidance": avoidance_entry}),
+        **({} if network_entry is None else {"network": network_entry}),
+    }
+
+
+def network_summary(log: Any) -> dict[str, Any]:
+    """The ``network`` entry: per edge and direction, what was sent, delivered and lost.
+
+    ``delivered`` counts messages that reached the receiver, ``stale`` those
+    of them dropped as older than what it held, ``in_flight`` those still
+    under way at the end; mean and max delay are over the delivered ones.
+    """
+    counts = log.counts
+    edges: dict[str, dict[str, Any]] = {}
+    for k, link in enumerate(log.links):
+        delivered = int(counts.delivered[k])
+        sent = int(counts.sent[k])
+        lost = int(counts.lost[k])
+        edges.setdefault(link.edge, {})[link.direction] = {
+            "channel": log.channel[k] if log.channel else "direct",
+            "sent": sent,
+            "delivered": delivered,
+            "lost": lost,
+            "stale": int(counts.stale[k]),
+            "in_flight": sent - delivered - lost,
+            "mean_delay": float(counts.delay_sum[k]) / delivered if delivered else None,
+            "max_delay": float(counts.delay_max[k]) if delivered else None,
+        }
+    energy = log.energy
+    return {
+        "guarantee": log.guarantee,
+        "guaranteed": log.guarantee.startswith(("passive", "as without")),
+        "failed": dict(log.failed_at),
+        "channel_energy_final": None if energy is None or not energy.size else float(energy[-1]),
+        "edges": edges,
     }
 
 

@@ -186,7 +186,57 @@ def draw_figures(
             written.append(
                 _trajectories_3d(arrays, meta, names, directory / f"trajectories_3d.{fmt}")
             )
+        if any(key.startswith("network/") and key.endswith("/age") for key in arrays):
+            written.append(_network(arrays, directory / f"network.{fmt}"))
     return written
+
+
+def _network(arrays, path: Path) -> Path:
+    """Per link: the age of what the receiver holds, the share lost so far; the edge errors."""
+    t = arrays["t"]
+    links = sorted(
+        key.removesuffix("/age")
+        for key in arrays
+        if key.startswith("network/") and key.endswith("/age")
+    )
+    fig, axes = plt.subplots(3, 1, figsize=(6.4, 7.2), sharex=True)
+    many = _many(len(links))
+    cycle = plt.rcParams["axes.prop_cycle"].by_key().get("color", _COLORS)
+    for k, base in enumerate(links):
+        label = (
+            base.removeprefix("network/")
+            .replace("/tail_to_head", " →")
+            .replace("/head_to_tail", " ←")
+        )
+        color = cycle[k % len(cycle)]
+        age = np.where(arrays[f"{base}/active"], arrays[f"{base}/age"], np.nan)
+        axes[0].plot(t, age, color=color, label=None if many else label, linewidth=1.0)
+        sent = np.maximum(arrays[f"{base}/sent"], 1)
+        axes[1].plot(t, arrays[f"{base}/lost"] / sent, color=color, linewidth=1.0)
+    axes[0].set_ylabel("age of held z [s]")
+    axes[0].set_title("Network: delay and loss per link (→ tail to head, ← head to tail)")
+    if many:
+        _count_text(axes[0], len(links), "links")
+    else:
+        axes[0].legend(loc="best", fontsize=7)
+    axes[1].set_ylabel("share lost so far")
+    edges = sorted(k for k in arrays if k.startswith("edges/"))
+    for k, key in enumerate(edges):
+        axes[2].semilogy(
+            t,
+            np.maximum(arrays[key], 1e-12),
+            color=cycle[k % len(cycle)],
+            label=None if _many(len(edges)) else key.removeprefix("edges/"),
+        )
+    axes[2].axhline(0.01, color="k", linestyle=":", linewidth=1.0)
+    if edges and not _many(len(edges)):
+        axes[2].legend(loc="best", fontsize=7)
+    axes[2].set_ylabel("‖z_h − z_t − r‖")
+    axes[2].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def _trajectories_3d(arrays, meta, names, path: Path) -> Path:
