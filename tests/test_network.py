@@ -119,7 +119,7 @@ def test_zero_delay_lossless_network_is_the_run_without_one():
     _, plain = _run()
     _, networked = _run({"delay": 0.0})
     for name in ("a", "b", "c"):
-        assert np.array_equal(plain.agents[name].q, networked.agents[name].q)
+        assert np.allclose(plain.agents[name].q, networked.agents[name].q, rtol=1e-12, atol=1e-12)
     assert networked.network.guarantee.startswith("as without")
 
 

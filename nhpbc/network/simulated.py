@@ -43,6 +43,10 @@ Array = npt.NDArray[np.float64]
 #: (a constant delay of k periods must arrive at the k-th sample, not the next).
 ARRIVAL_SLACK = 1e-9
 
+#: Sequence numbers of one run stay below 2**40 (10 years at 1 kHz), so
+#: link·2**40 + sequence fits int64 for up to 8 million links.
+_SPAN = 2**40
+
 
 @dataclass(frozen=True)
 class LinkSettings:
@@ -210,7 +214,19 @@ class SimulatedNetwork:
         self.next_seq = np.zeros(count, dtype=np.int64)
         self.counts = LinkCounts.zeros(count)
         self.rng = np.random.default_rng(self.seed)
-        self._rows = np.arange(count)
+        #: Counts deliveries: readers cache what they gathered per version.
+        self.version = 0
+        self._always = np.ones(count, dtype=bool)
+        self._never = np.zeros(count, dtype=bool)
+        self._flags = {
+            "every_step": bool(np.all(self.send_every == 1)),
+            "failures": bool(np.any(np.isfinite(self.fail_time))),
+            "uniform": bool(np.any(self._uniform)),
+            "walk": bool(np.any(self._walk)),
+            "bernoulli": bool(np.any(self._p > 0)),
+            "burst": bool(np.any(self._burst)),
+            "outages": bool(np.any(np.isfinite(self._out_at))),
+        }
 
     # -- the step ------------------------------------------------------------
 
@@ -222,35 +238,43 @@ class SimulatedNetwork:
             t: its time [s].
             values: every agent's outgoing values [N_agents, width].
         """
-        due = (step % self.send_every) == 0
-        due &= self.fail_time[self.sender] > t + ARRIVAL_SLACK
+        flags = self._flags
+        due = self._always if flags["every_step"] else (step % self.send_every) == 0
+        if flags["failures"]:
+            due = due & (self.fail_time[self.sender] > t + ARRIVAL_SLACK)
         count = len(self.links)
-        # One draw of each kind per link and step, due or not: the stream of a
-        # link does not depend on when the others send.
-        uniform = self.rng.random(count)
-        normal = self.rng.standard_normal(count)
-        coin = self.rng.random(count)
-        switch = self.rng.random(count)
-        if not np.any(due):
-            return
-        delay = np.where(self._uniform, self._d0 + (self._hi - self._d0) * uniform, self._d0)
-        walked = np.clip(self.walk_delay + self._step * normal, self._lo, self._top)
-        self.walk_delay = np.where(self._walk & due, walked, self.walk_delay)
-        delay = np.where(self._walk, self.walk_delay, delay)
-        # Gilbert–Elliott: the state moves once per message, then decides the loss.
-        moved = np.where(self.bad, switch >= self._leave, switch < self._enter)
-        self.bad = np.where(self._burst & due, moved, self.bad)
-        lost = np.where(self._burst, self.bad, coin < self._p)
-        outage = np.any(
-            (self._out_at <= t + ARRIVAL_SLACK) & (t + ARRIVAL_SLACK < self._out_until), axis=1
-        )
-        lost |= outage
-        lost |= self.fail_time[self.receiver] <= t + ARRIVAL_SLACK
+        # Each kind of draw is made for every link, due or not, when some link
+        # uses it: a link's stream does not depend on when the others send.
+        delay = self._d0
+        if flags["uniform"]:
+            delay = np.where(
+                self._uniform, self._d0 + (self._hi - self._d0) * self.rng.random(count), delay
+            )
+        if flags["walk"]:
+            walked = np.clip(
+                self.walk_delay + self._step * self.rng.standard_normal(count), self._lo, self._top
+            )
+            self.walk_delay = np.where(self._walk & due, walked, self.walk_delay)
+            delay = np.where(self._walk, self.walk_delay, delay)
+        lost = self._never
+        if flags["bernoulli"]:
+            lost = self.rng.random(count) < self._p
+        if flags["burst"]:
+            # Gilbert–Elliott: the state moves once per message, then decides the loss.
+            switch = self.rng.random(count)
+            moved = np.where(self.bad, switch >= self._leave, switch < self._enter)
+            self.bad = np.where(self._burst & due, moved, self.bad)
+            lost = np.where(self._burst, self.bad, lost)
+        if flags["outages"]:
+            lost = lost | np.any(
+                (self._out_at <= t + ARRIVAL_SLACK) & (t + ARRIVAL_SLACK < self._out_until), axis=1
+            )
+        if flags["failures"]:
+            lost = lost | (self.fail_time[self.receiver] <= t + ARRIVAL_SLACK)
         seq = self.next_seq.copy()
         self.next_seq += due
         self.counts.sent += due
-        gone = due & lost
-        self.counts.lost += gone
+        self.counts.lost += due & lost
         keep = np.flatnonzero(due & ~lost)
         if keep.size:
             slot = seq[keep] % self.slots
@@ -262,37 +286,48 @@ class SimulatedNetwork:
     def deliver(self, t: float) -> None:
         """Offer every message that has arrived by t to its receiver, in arrival order."""
         ready = self.flight_arrival <= t + ARRIVAL_SLACK  # [L, K]
-        if np.any(ready):
-            order = np.argsort(np.where(ready, self.flight_arrival, np.inf), axis=1, kind="stable")
-            seq = np.take_along_axis(np.where(ready, self.flight_seq, -1), order, axis=1)
-            arrived = np.take_along_axis(ready, order, axis=1)
-            # Inbox.offer one by one: accepted where the sequence beats the running newest.
-            running = np.maximum.accumulate(
-                np.concatenate([self.held_seq[:, None], seq], axis=1), axis=1
-            )
-            accepted = arrived & (seq > running[:, :-1])
-            n_arrived = arrived.sum(axis=1)
-            n_accepted = accepted.sum(axis=1)
-            delays = np.where(ready, self.flight_arrival - self.flight_stamp, 0.0)
-            self.counts.delivered += n_arrived
-            self.counts.accepted += n_accepted
-            self.counts.stale += n_arrived - n_accepted
-            self.counts.delay_sum += delays.sum(axis=1)
-            self.counts.delay_max = np.maximum(self.counts.delay_max, np.max(delays, axis=1))
-            newest = np.flatnonzero(n_accepted > 0)
-            if newest.size:
-                slot = np.argmax(np.where(ready, self.flight_seq, -1)[newest], axis=1)
-                self.held_seq[newest] = self.flight_seq[newest, slot]
-                self.held_stamp[newest] = self.flight_stamp[newest, slot]
-                self.held[newest] = self.flight_values[newest, slot]
-                self.heard_at[newest] = t
-            self.flight_seq[ready] = -1
-            self.flight_arrival[ready] = np.inf
-        self.active = (
-            (self.held_seq >= 0)
-            & (t - self.heard_at <= self.timeout)
-            & (self.fail_time[self.receiver] > t + ARRIVAL_SLACK)
-        )
+        rows, slots = np.nonzero(ready)
+        if rows.size:
+            counts = self.counts
+            arrived = np.bincount(rows, minlength=len(self.links))
+            seq = self.flight_seq[rows, slots]
+            delays = self.flight_arrival[rows, slots] - self.flight_stamp[rows, slots]
+            counts.delivered += arrived
+            counts.delay_sum += np.bincount(rows, weights=delays, minlength=len(self.links))
+            np.maximum.at(counts.delay_max, rows, delays)
+            # Inbox.offer one message at a time, in arrival order: a message is
+            # accepted when its sequence beats the held one and every one that
+            # arrived before it. Sorted by (link, arrival), a running maximum
+            # of link·2⁴⁰ + sequence is a running maximum within each link.
+            order = np.lexsort((self.flight_arrival[rows, slots], rows))
+            r, c, q = rows[order], slots[order], seq[order]
+            key = r * _SPAN + q
+            before = np.empty_like(key)
+            before[0] = -1
+            np.maximum.accumulate(key[:-1], out=before[1:])
+            first = np.ones(r.size, dtype=bool)
+            first[1:] = r[1:] != r[:-1]
+            prior = np.where(first, -1, before - r * _SPAN)
+            won = q > np.maximum(self.held_seq[r], prior)
+            accepted = np.bincount(r[won], minlength=len(self.links))
+            # The newest accepted per link is the last one (sequences increase).
+            last = won.copy()
+            last[won] = np.append(r[won][1:] != r[won][:-1], True)
+            take_rows, take_slots = r[last], c[last]
+            counts.accepted += accepted
+            counts.stale += arrived - accepted
+            if take_rows.size:
+                self.held_seq[take_rows] = self.flight_seq[take_rows, take_slots]
+                self.held_stamp[take_rows] = self.flight_stamp[take_rows, take_slots]
+                self.held[take_rows] = self.flight_values[take_rows, take_slots]
+                self.heard_at[take_rows] = t
+            self.flight_seq[rows, slots] = -1
+            self.flight_arrival[rows, slots] = np.inf
+        active = (self.held_seq >= 0) & (t - self.heard_at <= self.timeout)
+        if self._flags["failures"]:
+            active &= self.fail_time[self.receiver] > t + ARRIVAL_SLACK
+        self.active = active
+        self.version += 1
 
     # -- reading ---------------------------------------------------------------
 

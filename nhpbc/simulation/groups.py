@@ -250,6 +250,7 @@ class NetworkArrays:
         self.receivers = [index[c.agent] for c in couplings]
         self.net: Any = None
         self.link: npt.NDArray[np.int64] | None = None
+        self._cache: tuple[int, Array, Array] | None = None
 
     def attach(self, network: Any) -> None:
         """Read the neighbours' z from what ``network`` delivered, not from the team's z.
@@ -261,22 +262,29 @@ class NetworkArrays:
         self.net = network
         self.link = network.link_table(self.receivers, self.source)
 
-    def _received(self, j: int, start: int) -> tuple[npt.NDArray[np.bool_], Array]:
-        """(active [N], values [N, ℓ]) of neighbour slot j from the held messages at ``start``."""
-        assert self.link is not None
-        link = self.link[:, j]
-        ok = link >= 0
-        safe = np.where(ok, link, 0)
-        active = ok & self.net.active[safe]
-        return active, self.net.held[safe, start : start + self.dim]
+    def _gathered(self) -> tuple[Array, Array]:
+        """(held values [N, D, width] with inactive slots zero, active as 0/1 [N, D, 1]).
+
+        Gathered once per delivery (the network's ``version``) and shared by
+        every call of the step (steering, guards, inputs, energies).
+        """
+        net = self.net
+        if self._cache is None or self._cache[0] != net.version:
+            assert self.link is not None
+            ok = self.link >= 0
+            safe = np.where(ok, self.link, 0)
+            active = (ok & net.active[safe])[..., None].astype(float)
+            self._cache = (net.version, net.held[safe] * active, active)
+        return self._cache[1], self._cache[2]
 
     def compute(self, z_own: Array, z_team: Array | None) -> Array:
         """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ] (or the network's)."""
         u = np.zeros_like(z_own)
+        if self.net is not None:
+            held, active = self._gathered()
         for j in range(self.source.shape[1]):
             if self.net is not None:
-                active, seen = self._received(j, 0)
-                error = np.where(active[:, None], seen - z_own + self.offset[:, j], 0.0)
+                error = held[:, j, : self.dim] + active[:, j] * (self.offset[:, j] - z_own)
             else:
                 assert z_team is not None
                 error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
@@ -297,11 +305,12 @@ class NetworkArrays:
                 return None
         elif b_team is None:
             return None
+        if self.net is not None:
+            held, _ = self._gathered()
         pull = np.zeros((self.source.shape[0], self.dim))
         for j in range(self.source.shape[1]):
             if self.net is not None:
-                active, seen = self._received(j, self.dim)
-                b = np.where(active[:, None], seen, 0.0)
+                b = held[:, j, self.dim : 2 * self.dim]
             else:
                 assert b_team is not None
                 b = b_team[self.source[:, j]]

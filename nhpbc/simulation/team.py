@@ -226,11 +226,12 @@ class Team:
     def message_values(self, z: Array, b: Array | None, width: int) -> Array:
         """Every agent's outgoing message [N, width]: z, then b when the law sends one."""
         if width == z.shape[1]:
-            return np.nan_to_num(z)
-        values = np.zeros((z.shape[0], width))
-        values[:, : z.shape[1]] = np.nan_to_num(z)
-        if b is not None:
-            values[:, z.shape[1] : 2 * z.shape[1]] = b
+            return z
+        values = getattr(self, "_message_buffer", None)
+        if values is None or values.shape != (z.shape[0], width):
+            values = self._message_buffer = np.zeros((z.shape[0], width))
+        values[:, : z.shape[1]] = z
+        values[:, z.shape[1] : 2 * z.shape[1]] = 0.0 if b is None else b
         return values
 
     def sense_groups(
