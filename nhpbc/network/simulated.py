@@ -216,6 +216,7 @@ class SimulatedNetwork:
         self.rng = np.random.default_rng(self.seed)
         #: Counts deliveries: readers cache what they gathered per version.
         self.version = 0
+        self.scattering: ScatteringChannel | None = None
         self._always = np.ones(count, dtype=bool)
         self._never = np.zeros(count, dtype=bool)
         self._flags = {
@@ -230,16 +231,28 @@ class SimulatedNetwork:
 
     # -- the step ------------------------------------------------------------
 
-    def send(self, step: int, t: float, values: Array) -> None:
+    def send(
+        self,
+        step: int,
+        t: float,
+        values: Array,
+        links: npt.NDArray[np.bool_] | None = None,
+        per_link: bool = False,
+    ) -> None:
         """Send every link's message due at control step ``step`` (time t).
 
         Args:
             step: the control step.
             t: its time [s].
-            values: every agent's outgoing values [N_agents, width].
+            values: every agent's outgoing values [N_agents, width], or with
+                ``per_link`` every link's [L, width].
+            links: only these links send (default: all).
+            per_link: ``values`` are per link (the scattering channel's waves).
         """
         flags = self._flags
         due = self._always if flags["every_step"] else (step % self.send_every) == 0
+        if links is not None:
+            due = due & links
         if flags["failures"]:
             due = due & (self.fail_time[self.sender] > t + ARRIVAL_SLACK)
         count = len(self.links)
@@ -281,7 +294,12 @@ class SimulatedNetwork:
             self.flight_seq[keep, slot] = seq[keep]
             self.flight_arrival[keep, slot] = t + delay[keep]
             self.flight_stamp[keep, slot] = t
-            self.flight_values[keep, slot] = values[self.sender[keep]]
+            self.flight_values[keep, slot] = values[keep] if per_link else values[self.sender[keep]]
+        if self.scattering is not None and per_link:
+            # A wave message carries the wave's integral and the energy sent so far.
+            waves = self.scattering
+            waves.sent = np.where(due, values[:, self.dim], waves.sent)
+            waves.integral = np.where(due[:, None], values[:, : self.dim], waves.integral)
 
     def deliver(self, t: float) -> None:
         """Offer every message that has arrived by t to its receiver, in arrival order."""
@@ -348,7 +366,13 @@ class SimulatedNetwork:
 
     def stored_energy(self) -> float:
         """Energy stored in the channel [J]: zero for direct links (they carry no power)."""
-        return 0.0
+        if self.scattering is None:
+            return 0.0
+        return self.scattering.stored_energy(self)
+
+    def attach_scattering(self, scattering: ScatteringChannel) -> None:
+        """Make some links wave-variable links (:class:`ScatteringChannel`)."""
+        self.scattering = scattering
 
     def age(self, t: float) -> Array:
         """T minus the send time of the message each link holds [L] [s] (NaN before the first)."""
@@ -384,3 +408,125 @@ class NetworkLog:
     energy: Array | None = None
     failed_at: dict[str, float] = field(default_factory=dict)
     guarantee: str = ""
+
+
+class ScatteringChannel:
+    r"""Wave variables on the (u, ż) port of every scattering edge (docs/theory.md §9.7).
+
+    An edge (t, h) with weight W and offset r becomes two springs of
+    stiffness 2W, one at each agent, between its z and a massless virtual
+    end x, the two ends joined by a lossless transmission line of impedance
+    b. End k (σ = +1 at the tail, -1 at the head) pushes into the line with
+    f = σ 2W (z - x) at the flow φ = σ ẋ; it sends a = (f + b φ)/√(2b) and
+    receives c, the wave the other end sent a delay ago. With the line's
+    relation f - b φ = √(2b) c the end moves by
+
+    .. math::  (b I + 2 W Δ) φ = σ 2W (z - x) - √(2b) c,  \qquad x ← x + Δ σ φ
+
+    (implicit Euler over the control period Δ, so the spring never gains
+    energy from the line), and the agent's network input is u = 2W (x - z).
+    Power into the line at an end is fᵀφ = ½(|a|² - |c|²): the line stores
+    the waves in flight, E = ½ Σ Δ |a|² ≥ 0, and with any constant delay the
+    springs and the line together are passive. Without delay the line is a
+    rigid rod: x_h = x_t + r, and the two springs in series are the edge's W.
+
+    Reconstruction (after [deGroot2023], with wave integrals): a message
+    carries the integral of the wave sent so far and the energy put in so
+    far. The receiver lets out, each step, the part of the newest integral
+    it holds that it has not let out yet, as far as the energy budget (put
+    in minus let out) allows; the rest waits. A lost or overtaken message
+    thus loses no wave (the next one carries it), so the line's length does
+    not drift, and no energy is created. With a constant delay every step
+    lets out exactly the wave sent a delay ago. The line's stored energy is
+    Σ (put in - let out) ≥ 0.
+
+    Attributes:
+        mask: the scattering links [L].
+        x: every link's receiving end [L, ℓ].
+        out: energy let out per link [L] [J].
+        sent: energy put in per link by its sender [L] [J].
+    """
+
+    def __init__(
+        self,
+        network: SimulatedNetwork,
+        mask: npt.NDArray[np.bool_],
+        impedance: Array,
+        weight: Array,
+        sign: Array,
+        reverse: npt.NDArray[np.int64],
+        x0: Array,
+    ) -> None:
+        """Build it.
+
+        Args:
+            network: the links.
+            mask: which links are scattering links [L].
+            impedance: b per link [L].
+            weight: W of each link's edge [L, ℓ, ℓ].
+            sign: σ of each link's receiving end [L].
+            reverse: the index of the opposite link [L].
+            x0: the receiving ends at t = 0 [L, ℓ].
+        """
+        count = len(network.links)
+        self.mask = mask
+        self.b = impedance
+        self.W = weight
+        self.sign = sign
+        self.reverse = reverse
+        self.x = x0.copy()
+        self.out = np.zeros(count)
+        self.sent = np.zeros(count)
+        self.integral = np.zeros((count, network.dim))  # ∫ a dt sent per link
+        self.used = np.zeros((count, network.dim))  # ∫ c dt let out per link
+        self.period = network.period
+        dim = network.dim
+        eye = np.eye(dim)
+        # (b I + 2 W Δ)⁻¹ per link, once.
+        self._solve = np.linalg.inv(impedance[:, None, None] * eye + 2.0 * weight * self.period)
+        self.force = np.zeros((count, dim))  # 2 (x - z) per link: u = 2W (x - z)
+
+    def update(self, network: SimulatedNetwork, z_team: Array) -> Array:
+        """One control step of every scattering end: returns the waves to send [L, width]."""
+        dim, dt = network.dim, self.period
+        z = z_team[network.receiver]
+        # Messages carry the wave's integral: what has not been let out yet
+        # comes out now, as far as the energy budget allows.
+        heard = (network.held_seq >= 0) & self.mask
+        owed = np.where(heard[:, None], network.held[:, :dim] - self.used, 0.0)
+        c = owed / dt
+        need = 0.5 * dt * np.sum(c * c, axis=1)
+        put_in = np.where(network.held_seq >= 0, network.held[:, dim], 0.0)
+        allow = np.maximum(put_in - self.out, 0.0)
+        scale = np.where(need <= allow, 1.0, np.sqrt(allow / np.maximum(need, 1e-300)))
+        c = c * scale[:, None]
+        self.used = self.used + c * dt
+        self.out += np.where(self.mask, 0.5 * dt * np.sum(c * c, axis=1), 0.0)
+        sqrt2b = np.sqrt(2.0 * self.b)
+        spring = np.einsum("lab,lb->la", self.W, z - self.x)  # W (z - x)
+        rhs = 2.0 * self.sign[:, None] * spring - sqrt2b[:, None] * c
+        phi = np.einsum("lab,lb->la", self._solve, rhs)
+        x = self.x + dt * self.sign[:, None] * phi
+        self.x = np.where(self.mask[:, None], x, self.x)
+        f = 2.0 * self.sign[:, None] * np.einsum("lab,lb->la", self.W, z - self.x)
+        a = (f + self.b[:, None] * phi) / sqrt2b[:, None]
+        # 2 (x - z): the group multiplies by the edge's W (u = 2W (x - z)).
+        self.force = np.where(self.mask[:, None], 2.0 * (self.x - z), 0.0)
+        # Link k's receiving end sends on the opposite link.
+        waves = np.zeros((len(network.links), network.width))
+        outgoing = self.reverse
+        waves[outgoing, :dim] = self.integral[outgoing] + np.where(self.mask[:, None], a, 0.0) * dt
+        energy = np.where(self.mask, 0.5 * dt * np.sum(a * a, axis=1), 0.0)
+        waves[outgoing, dim] = self.sent[outgoing] + energy  # put in so far, this one included
+        network.version += 1  # the springs moved: readers gather again
+        return waves
+
+    def spring_energy(self, z_team: Array, network: SimulatedNetwork) -> float:
+        """Σ ½ (z - x)ᵀ 2W (z - x) over the scattering ends [J]."""
+        e = z_team[network.receiver] - self.x
+        values = np.einsum("la,lab,lb->l", e, self.W, e)
+        return float(np.sum(np.where(self.mask, values, 0.0)))
+
+    def stored_energy(self, network: SimulatedNetwork) -> float:
+        """Energy put into the scattering links and not yet let out [J] (≥ 0)."""
+        return float(np.sum(np.where(self.mask, self.sent - self.out, 0.0)))

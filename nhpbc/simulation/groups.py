@@ -266,15 +266,24 @@ class NetworkArrays:
         """(held values [N, D, width] with inactive slots zero, active as 0/1 [N, D, 1]).
 
         Gathered once per delivery (the network's ``version``) and shared by
-        every call of the step (steering, guards, inputs, energies).
+        every call of the step (steering, guards, inputs, energies). A
+        scattering link contributes its spring instead: 2 (x - z) in the z
+        columns, with active 0 (docs/theory.md §9.7).
         """
         net = self.net
         if self._cache is None or self._cache[0] != net.version:
             assert self.link is not None
             ok = self.link >= 0
             safe = np.where(ok, self.link, 0)
-            active = (ok & net.active[safe])[..., None].astype(float)
-            self._cache = (net.version, net.held[safe] * active, active)
+            live = ok & net.active[safe]
+            held = net.held[safe] * live[..., None]
+            scattering = net.scattering
+            if scattering is not None:
+                wave = ok & scattering.mask[safe]
+                live = live & ~wave
+                held = np.where(wave[..., None], 0.0, held)
+                held[..., : self.dim] += np.where(wave[..., None], scattering.force[safe], 0.0)
+            self._cache = (net.version, held, live[..., None].astype(float))
         return self._cache[1], self._cache[2]
 
     def compute(self, z_own: Array, z_team: Array | None) -> Array:

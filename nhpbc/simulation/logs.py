@@ -39,6 +39,15 @@ class Recorder:
             self.net_lost = np.zeros((rows, links), dtype=np.int64)
             self.net_sent = np.zeros((rows, links), dtype=np.int64)
             self.net_energy = np.zeros(rows)
+            if network.scattering is not None and team.graph is not None:
+                scattering_edges = {
+                    link.edge
+                    for link, flag in zip(network.links, network.scattering.mask, strict=True)
+                    if flag
+                }
+                self.direct_edges = np.array(
+                    [0.0 if edge.key in scattering_edges else 1.0 for edge in team.graph.edges]
+                )
         self.groups = groups
         self.rows = rows
         self.row = 0
@@ -122,7 +131,14 @@ class Recorder:
         if self.edges is not None and z is not None:
             tails, heads, W, offsets, leaders, gains, targets = self.edges
             e = z[heads] - z[tails] - offsets
-            value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+            waves = None if self.network is None else self.network.scattering
+            if waves is None:
+                value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+            else:
+                # Scattering edges store their energy in the two springs (and
+                # the line, logged apart): V_c counts the direct edges only.
+                value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, self.direct_edges))
+                value += waves.spring_energy(np.nan_to_num(z), self.network)
             if leaders.size:
                 el = z[leaders] - targets
                 value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
@@ -187,6 +203,7 @@ class Recorder:
                 logs,
                 coupling,
                 {edge.key: self.edge_errors[:rows, k] for k, edge in enumerate(graph.edges)},
+                None if self.network is None else self.net_energy[:rows],
             )
         avoidance_entry = None
         if team.avoidance is not None:
@@ -226,9 +243,13 @@ def network_log(network: Any, plan: Any, recorder: Recorder, rows: int) -> Any:
 
 
 def team_log(
-    team: Team, logs: dict[str, AgentLog], coupling: Array, edge_logs: dict[str, Array]
+    team: Team,
+    logs: dict[str, AgentLog],
+    coupling: Array,
+    edge_logs: dict[str, Array],
+    channel: Array | None = None,
 ) -> TeamLog:
-    """The team's logs: V_c, Σ H_d + V_c, edge errors, segments and leader errors."""
+    """The team's logs: V_c, Σ H_d + V_c (+ channel energy), edge errors, segments, leaders."""
     graph = team.graph
     members = [a.name for i, a in enumerate(team.agents) if i in team.cooperative]
     hamiltonians = np.sum([logs[name].H_d for name in members], axis=0)
@@ -242,7 +263,7 @@ def team_log(
     }
     return TeamLog(
         coupling=coupling,
-        lyapunov=hamiltonians + coupling,
+        lyapunov=hamiltonians + coupling + (0.0 if channel is None else channel),
         edge_errors=edge_logs,
         segment=team_segment,
         leader_errors=leader_logs,

@@ -60,8 +60,13 @@ def run_sampled(
             # receives what has arrived; the laws read only what was received.
             assert z is not None
             b_sent = team.steering_array(groups, states, modes, z)
-            network.send(step, t, team.message_values(z, b_sent, network.width))
+            waves = network.scattering
+            direct = None if waves is None else ~waves.mask
+            network.send(step, t, team.message_values(z, b_sent, network.width), direct)
             network.deliver(t)
+            if waves is not None:
+                # Scattering ends: receive, move, and send their waves at once.
+                network.send(step, t, waves.update(network, z), waves.mask, per_link=True)
         # Sense first: the guards and the law see the others where they are now.
         logged = step % log_every == 0 or step == steps
         team.sense_groups(groups, states, t, margin if logged else 0.0)

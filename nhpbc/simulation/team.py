@@ -206,10 +206,13 @@ class Team:
         plan = self.network_plan
         if plan is None:
             return None
-        from ..network.simulated import SimulatedNetwork
+        from ..network.simulated import ScatteringChannel, SimulatedNetwork
 
         dim = self.dim
         width = 2 * dim if self.sends_steering else dim
+        scattering = np.array([c == "scattering" for c in plan.channels], dtype=bool)
+        if scattering.any():
+            width = max(width, dim + 1)  # a wave, then the energy it carries
         network = SimulatedNetwork(
             plan.links,
             [agent.name for agent in self.agents],
@@ -219,9 +222,41 @@ class Team:
             plan.seed,
             plan.agent_failures,
         )
+        if scattering.any():
+            network.attach_scattering(
+                self._scattering(network, scattering, plan, ScatteringChannel)
+            )
         for group in groups:
             group.attach_network(network)
         return network
+
+    def _scattering(self, network: Any, mask: Any, plan: Any, kind: Any) -> Any:
+        """The wave-variable ends of the scattering links, at rest on a rigid line at t = 0."""
+        assert self.graph is not None
+        dim = self.dim
+        z0 = np.zeros((len(self.agents), dim))
+        for i in self.cooperative:
+            agent = self.agents[i]
+            z0[i] = agent.controller.compute_cooperative_variable(agent.q0)  # type: ignore[attr-defined]
+        edges = {edge.key: edge for edge in self.graph.edges}
+        count = len(network.links)
+        weight = np.zeros((count, dim, dim))
+        sign = np.zeros(count)
+        x0 = np.zeros((count, dim))
+        reverse = np.zeros(count, dtype=np.int64)
+        pairs = {(lk.edge, lk.direction): k for k, lk in enumerate(network.links)}
+        for k, link in enumerate(network.links):
+            edge = edges[link.edge]
+            weight[k] = edge.weight
+            other = "head_to_tail" if link.direction == "tail_to_head" else "tail_to_head"
+            reverse[k] = pairs[(link.edge, other)]
+            # Both ends start on a rigid line of the edge's offset, halfway.
+            tail = 0.5 * (z0[self.index[edge.tail]] + z0[self.index[edge.head]] - edge.offset)
+            if link.direction == "head_to_tail":  # the receiver is the tail
+                sign[k], x0[k] = 1.0, tail
+            else:
+                sign[k], x0[k] = -1.0, tail + edge.offset
+        return kind(network, mask, np.asarray(plan.impedance), weight, sign, reverse, x0)
 
     def message_values(self, z: Array, b: Array | None, width: int) -> Array:
         """Every agent's outgoing message [N, width]: z, then b when the law sends one."""
