@@ -92,6 +92,11 @@ EXPLAINED_IN = {
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
+    "NetworkSpec": "network-delays-loss-failures",
+    "EdgeNetworkSpec": "network-delays-loss-failures",
+    "LinkNetworkSpec": "network-delays-loss-failures",
+    "AgentFailureSpec": "network-delays-loss-failures",
+    "EdgeFailureSpec": "network-delays-loss-failures",
 }
 
 

@@ -213,3 +213,65 @@ def test_run_writes_the_network_outputs(tmp_path, capsys):
     seen = arrays["network/a--b/tail_to_head/z_seen"]
     assert seen.shape == (arrays["t"].size, 1)
     assert (out / "figures" / "network.png").is_file()
+
+
+# -- the scattering channel (docs/theory.md §9.7) ---------------------------------
+
+
+def _rise(result):
+    W = result.team.lyapunov
+    return float(np.max(W - np.minimum.accumulate(W))) / float(W[0])
+
+
+def test_scattering_with_constant_delays_is_passive_and_reaches_consensus():
+    """0.1 s one way, 0.3 s the other: Σ H_d + springs + channel never rises (1e-8), consensus."""
+    _, result = _run(
+        {"channel": "scattering", "delay": 0.1, "impedance": 2.0},
+        duration=30.0,
+        edge={"head_to_tail": {"delay": 0.3}},
+    )
+    assert "constant delays" in result.network.guarantee
+    assert _rise(result) <= 1e-8
+    assert result.network.energy.min() >= 0.0 and result.network.energy.max() > 0.1
+    for errors in result.team.edge_errors.values():
+        assert errors[-1] < 1e-2
+    # The channel's energy is part of the storage: without it the sum rises.
+    W = result.team.lyapunov - result.network.energy
+    assert np.max(W - np.minimum.accumulate(W)) > 1e-3
+
+
+def test_scattering_under_loss_and_random_delays_creates_no_energy_and_does_not_drift():
+    _, result = _run(
+        {"channel": "scattering", "delay": {"uniform": [0.05, 0.3]}, "loss": 0.1, "seed": 4},
+        duration=30.0,
+    )
+    assert result.network.counts.lost.sum() > 0 and result.network.counts.stale.sum() > 0
+    assert _rise(result) <= 1e-8
+    for errors in result.team.edge_errors.values():
+        assert errors[-1] < 1e-2  # wave integrals: a lost wave is carried by the next message
+
+
+def test_scattering_ends_start_as_the_edge_spring():
+    """At t = 0 the two 2W springs on a rigid line hold exactly the edge's ½ eᵀWe (= V_c)."""
+    from nhpbc.simulation.team import Team
+
+    data = copy.deepcopy(TEAM)
+    data["network"] = {"channel": "scattering", "delay": 0.1}
+    scenario = scenario_from_dict(data)
+    team = Team(scenario.agents, scenario.options, graph=scenario.graph, network=scenario.network)
+    groups = team.build_groups("auto")
+    network = team.make_network(groups, 0.01)
+    z = np.array([[0.0], [2.0], [-1.0]])
+    springs = network.scattering.spring_energy(z, network)
+    edges_only = sum(
+        0.5
+        * float(e.weight[0, 0])
+        * float(z[team.index[e.head], 0] - z[team.index[e.tail], 0] - e.offset[0]) ** 2
+        for e in scenario.graph.edges
+    )
+    assert springs == pytest.approx(edges_only, rel=1e-14)
+    # One step with an empty line: the springs lose what the line takes in, no more.
+    waves = network.scattering.update(network, z)
+    after = network.scattering.spring_energy(z, network)
+    put_in = float(np.sum(waves[:, 1]))
+    assert after < springs and after + put_in <= springs + 1e-12

@@ -295,11 +295,6 @@ class SimulatedNetwork:
             self.flight_arrival[keep, slot] = t + delay[keep]
             self.flight_stamp[keep, slot] = t
             self.flight_values[keep, slot] = values[keep] if per_link else values[self.sender[keep]]
-        if self.scattering is not None and per_link:
-            # A wave message carries the wave's integral and the energy sent so far.
-            waves = self.scattering
-            waves.sent = np.where(due, values[:, self.dim], waves.sent)
-            waves.integral = np.where(due[:, None], values[:, : self.dim], waves.integral)
 
     def deliver(self, t: float) -> None:
         """Offer every message that has arrived by t to its receiver, in arrival order."""
@@ -515,9 +510,13 @@ class ScatteringChannel:
         # Link k's receiving end sends on the opposite link.
         waves = np.zeros((len(network.links), network.width))
         outgoing = self.reverse
-        waves[outgoing, :dim] = self.integral[outgoing] + np.where(self.mask[:, None], a, 0.0) * dt
+        # The sending side keeps the integral of its wave and the energy it
+        # put in, whether or not a message goes out this step.
         energy = np.where(self.mask, 0.5 * dt * np.sum(a * a, axis=1), 0.0)
-        waves[outgoing, dim] = self.sent[outgoing] + energy  # put in so far, this one included
+        self.integral[outgoing] += np.where(self.mask[:, None], a, 0.0) * dt
+        self.sent[outgoing] += energy
+        waves[:, :dim] = self.integral
+        waves[:, dim] = self.sent
         network.version += 1  # the springs moved: readers gather again
         return waves
 

@@ -213,6 +213,10 @@ def _network(arrays, path: Path) -> Path:
         axes[0].plot(t, age, color=color, label=None if many else label, linewidth=1.0)
         sent = np.maximum(arrays[f"{base}/sent"], 1)
         axes[1].plot(t, arrays[f"{base}/lost"] / sent, color=color, linewidth=1.0)
+    ages = [arrays[f"{base}/age"] for base in links]
+    top = max((float(np.nanmax(a)) for a in ages if np.any(np.isfinite(a))), default=0.0)
+    axes[0].set_ylim(0.0, max(1.2 * top, 1e-3))
+    axes[1].set_ylim(0.0, None)
     axes[0].set_ylabel("age of held z [s]")
     axes[0].set_title("Network: delay and loss per link (→ tail to head, ← head to tail)")
     if many:

@@ -104,8 +104,17 @@ NEW = Package("nhpbc", nhpbc)
 
 
 def scenario_names() -> list[str]:
-    """The shipped scenarios, scenarios/*.yaml, by file stem."""
-    return sorted(path.stem for path in SCENARIOS.glob("*.yaml"))
+    """The shipped scenarios the reference can run, scenarios/*.yaml, by file stem.
+
+    Scenarios with a ``network:`` section (issue 14) are left out: the
+    reference predates the simulated network. They are run by
+    tests/test_scenarios.py and checked in tests/test_network.py.
+    """
+    return sorted(
+        path.stem
+        for path in SCENARIOS.glob("*.yaml")
+        if "network" not in (yaml.safe_load(path.read_text(encoding="utf-8")) or {})
+    )
 
 
 def scenario_data(name: str) -> dict[str, Any]:
