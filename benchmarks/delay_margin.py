@@ -5,7 +5,7 @@ For valk2018_pendulums (direct against scattering channel) and ddr_formation
 channel), every link gets the same constant delay from a grid; a run
 "reaches consensus" when it does not diverge and every edge and leader error
 is within 1 cm at the end. Sampled runs (the network is stepped with the
-control loop): valk2018 at 200 Hz for 40 s, ddr_formation at 250 Hz for 25 s.
+control loop): valk2018 at 200 Hz for 40 s, ddr_formation at 1000 Hz for 25 s (at 250 Hz it diverges without any delay).
 Writes benchmarks/results/delay_margin.json.
 
 Run: python benchmarks/delay_margin.py [valk|ddr]
@@ -26,9 +26,9 @@ from nhpbc.simulation import simulate
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {
     "valk": ("valk2018_pendulums", 200.0, 40.0, ["direct", "scattering"], {"impedance": 10.0}),
-    "ddr": ("ddr_formation", 250.0, 25.0, ["direct"], {}),
+    "ddr": ("ddr_formation", 1000.0, 25.0, ["direct"], {}),
 }
-DELAYS = {"valk": [0.0, 0.2, 0.5, 1.0], "ddr": [0.0, 0.05, 0.1, 0.2, 0.5]}
+DELAYS = {"valk": [0.0, 0.2, 0.5, 1.0], "ddr": [0.0, 0.01, 0.02, 0.05, 0.1, 0.2]}
 
 
 def run(name: str, rate: float, duration: float, channel: str, delay: float, extra: dict) -> dict:

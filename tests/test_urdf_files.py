@@ -367,3 +367,62 @@ def test_loading_a_robot_twice_gives_independent_copies(tmp_path):
     text = source.read_text().replace('name="arm3"', 'name="arm3_edited"', 1)
     source.write_text(text)
     assert load_robot(str(source)).name == "arm3_edited"
+
+
+# --------------------------------------------------------------------------- planar3
+
+PLANAR3 = URDF_DIR / "planar3" / "planar3.urdf"
+
+
+def _planar3_closed_form(q: np.ndarray, L: float, m: float, I: float, c: float):
+    """M(q), g(q) and the tip of a planar 3R arm, written out by hand (angles from +z, towards +x).
+
+    Link k points along (sin φ_k, cos φ_k) in (x, z), φ_k = q_1 + … + q_k; its
+    centre of mass is c along it. M = Σ m J_kᵀ J_k + I j_kᵀ j_k with J_k the
+    centre of mass's Jacobian and j_k = (1, …, 1, 0, …) the link's angular rate.
+    """
+    phi = np.cumsum(q)
+    M = np.zeros((3, 3))
+    g = np.zeros(3)
+    for k in range(3):
+        J = np.zeros((2, 3))  # rows: x, z
+        for i in range(k + 1):
+            # ∂(position of COM k)/∂q_i: every link from i to k turns.
+            for j in range(i, k + 1):
+                length = c if j == k else L
+                J[0, i] += length * np.cos(phi[j])
+                J[1, i] += -length * np.sin(phi[j])
+        rate = np.array([1.0 if i <= k else 0.0 for i in range(3)])
+        M += m * J.T @ J + I * np.outer(rate, rate)
+        g += m * 9.81 * J[1]  # ∂(m g z_com)/∂q
+    tip = np.array([L * np.sum(np.sin(phi)), L * np.sum(np.cos(phi))])
+    return M, g, tip
+
+
+def test_planar3_matches_the_hand_written_planar_arm():
+    readme = _readme_table(PLANAR3.parent / "README.md")
+    L, m, I, c = readme["link_length"], readme["link_mass"], readme["link_inertia"], readme["com"]
+    model = pin.buildModelFromUrdf(str(PLANAR3))
+    data = model.createData()
+    frame = model.getFrameId("ee_link")
+    rng = np.random.default_rng(14)
+    for _ in range(8):
+        q = rng.uniform(-3.0, 3.0, 3)
+        M, g, tip = _planar3_closed_form(q, L, m, I, c)
+        assert np.allclose(pin.crba(model, data, q), M, atol=1e-12)
+        assert np.allclose(pin.computeGeneralizedGravity(model, data, q), g, atol=1e-10)
+        pin.framesForwardKinematics(model, data, q)
+        position = data.oMf[frame].translation
+        assert np.allclose(position[[0, 2]], tip, atol=1e-12) and abs(position[1]) < 1e-12
+
+
+def test_planar3_starts_where_the_paper_says():
+    """The peer's rest angles and bases give its published end-effector starts."""
+    readme = _readme_table(PLANAR3.parent / "README.md")
+    L, m, I, c = readme["link_length"], readme["link_mass"], readme["link_inertia"], readme["com"]
+    for base, q, expected in (
+        ((0.5, -1.0), (np.pi / 2, -0.1, 0.1), (1.9975, -0.9501)),
+        ((-1.5, 0.5), (-0.1, -0.2, -0.3), (-1.9800, 1.8878)),
+    ):
+        tip = np.array(base) + _planar3_closed_form(np.array(q), L, m, I, c)[2]
+        assert np.allclose(tip, expected, atol=1e-4)
