@@ -94,3 +94,4 @@ nav:
           - diff_drive: repo/urdf/diff_drive/README.md
           - pvtol: repo/urdf/pvtol/README.md
           - cart_pendulum: repo/urdf/cart_pendulum/README.md
+          - planar3: repo/urdf/planar3/README.md
