@@ -5,7 +5,8 @@ For valk2018_pendulums (direct against scattering channel) and ddr_formation
 channel), every link gets the same constant delay from a grid; a run
 "reaches consensus" when it does not diverge and every edge and leader error
 is within 1 cm at the end. Sampled runs (the network is stepped with the
-control loop): valk2018 at 200 Hz for 40 s, ddr_formation at 1000 Hz for 25 s (at 250 Hz it diverges without any delay).
+control loop): valk2018 at 200 Hz for 40 s, ddr_formation at 1000 Hz for
+25 s (at 250 Hz it diverges without any delay).
 Writes benchmarks/results/delay_margin.json.
 
 Run: python benchmarks/delay_margin.py [valk|ddr]
@@ -56,11 +57,16 @@ def run(name: str, rate: float, duration: float, channel: str, delay: float, ext
 
 
 def main(which: list[str]) -> None:
+    """Run the cases named (``valk``, ``ddr``; ``valk=2,3`` adds delays to the runs kept)."""
     out = ROOT / "benchmarks" / "results" / "delay_margin.json"
     results = json.loads(out.read_text()) if out.exists() else {}
-    for key in which:
+    for item in which:
+        key, _, more = item.partition("=")
         name, rate, duration, channels, extra = CASES[key]
         rows = []
+        if more:
+            DELAYS[key] = [float(d) for d in more.split(",")]
+            rows = list(results.get(name, {}).get("runs", []))
         for channel in channels:
             for delay in DELAYS[key]:
                 row = run(
@@ -70,6 +76,7 @@ def main(which: list[str]) -> None:
                 rows.append(row)
                 results[name] = {"control_rate": rate, "duration": duration, "runs": rows}
                 out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+        rows.sort(key=lambda r: (r["channel"], r["delay"]))
         margins = {}
         for channel in channels:
             ok = [r["delay"] for r in rows if r["channel"] == channel and r["consensus"]]

@@ -167,10 +167,10 @@ def build_network(
     names = [agent.name for agent in agents]
     index = {name: i for i, name in enumerate(names)}
     overrides: dict[frozenset[str], tuple[Any, str]] = {}
-    for i, edge in enumerate(graph_spec.edges):
-        if edge.network is not None:
-            overrides[frozenset((edge.tail, edge.head))] = (
-                edge.network,
+    for i, edge_spec_i in enumerate(graph_spec.edges):
+        if edge_spec_i.network is not None:
+            overrides[frozenset((edge_spec_i.tail, edge_spec_i.head))] = (
+                edge_spec_i.network,
                 f"graph.edges[{i}].network",
             )
     # Failures.

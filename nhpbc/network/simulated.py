@@ -116,8 +116,11 @@ class LinkCounts:
     @classmethod
     def zeros(cls, links: int) -> LinkCounts:
         """All zero."""
-        ints = [np.zeros(links, dtype=np.int64) for _ in range(5)]
-        return cls(*ints, np.zeros(links), np.zeros(links))
+
+        def count() -> npt.NDArray[np.int64]:
+            return np.zeros(links, dtype=np.int64)
+
+        return cls(count(), count(), count(), count(), count(), np.zeros(links), np.zeros(links))
 
 
 class SimulatedNetwork:
@@ -172,9 +175,9 @@ class SimulatedNetwork:
         self._d0 = np.array([float(lk.delay[1]) for lk in self.links])  # type: ignore[arg-type]
         self._hi = np.array(
             [
-                float(lk.delay[2]) if k == "uniform" else 0.0
+                float(lk.delay[2]) if k == "uniform" else 0.0  # type: ignore[arg-type]
                 for lk, k in zip(self.links, kinds, strict=True)
-            ]  # type: ignore[arg-type]
+            ]
         )
         walk = [
             lk.delay if k == "random_walk" else ("", 0.0, 0.0, 0.0, 0.0)
