@@ -275,3 +275,21 @@ def test_scattering_ends_start_as_the_edge_spring():
     after = network.scattering.spring_energy(z, network)
     put_in = float(np.sum(waves[:, 1]))
     assert after < springs and after + put_in <= springs + 1e-12
+
+
+@pytest.mark.parametrize("name", ["valk2018_pendulums_delay", "degroot_two_manipulators_delay"])
+def test_shipped_constant_delay_scenarios_never_gain_energy(name):
+    """The shipped scattering scenarios with constant delays: no rise beyond 1e-8 relative (5 s)."""
+    import yaml
+    from conftest import SCENARIOS
+
+    data = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text(encoding="utf-8"))
+    data["duration"] = 5.0
+    scenario = scenario_from_dict(data, base_dir=SCENARIOS)
+    result = simulate(
+        scenario.agents, scenario.options, graph=scenario.graph, network=scenario.network
+    )
+    assert result.failure is None
+    assert "constant delays" in result.network.guarantee
+    assert _rise(result) <= 1e-8
+    assert result.network.energy.max() > 0.0
