@@ -228,8 +228,10 @@ def test_sampled_logs_hold_the_applied_inputs():
     )
     states = [g.evaluate(x) for g in groups]
     z = team.cooperative_array(groups, states)
-    for g, s in zip(groups, states, strict=True):
-        tau = g.inputs(s, g.initial_modes(0.0, s), z, 0.14)
+    modes = [g.initial_modes(0.0, s) for g, s in zip(groups, states, strict=True)]
+    b = team.steering_array(groups, states, modes, z)  # the one-hop law's steering vectors
+    for g, s, mode in zip(groups, states, modes, strict=True):
+        tau = g.inputs(s, mode, z, 0.14, b)
         np.testing.assert_allclose(result.agents[g.agent.name].tau[7], tau[0], atol=1e-12)
 
 
