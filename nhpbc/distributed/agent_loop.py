@@ -105,10 +105,11 @@ class Part:
 
 
 def check_distributable(scenario: Any) -> None:
-    """Refuse a scenario that cannot run as separate processes (no control rate).
+    """Refuse a scenario that cannot run as separate processes.
 
     Raises:
-        ConfigurationError: naming ``control_rate``.
+        ConfigurationError: naming ``control_rate`` (a continuous run) or
+            ``graph.wheeled_law`` (wheeled members under the one-hop law).
     """
     if scenario.options.control_rate is None:
         raise ConfigurationError(
@@ -116,6 +117,16 @@ def check_distributable(scenario: Any) -> None:
             "agents in separate processes exchange messages at control samples, "
             "but this scenario is continuous (control_rate: null)",
             "set control_rate, e.g. control_rate: 100",
+        )
+    one_hop = [a.name for a in scenario.agents if getattr(a.controller, "one_hop", False)]
+    if one_hop:
+        raise ConfigurationError(
+            "graph.wheeled_law",
+            f"wheeled members {one_hop} use the one-hop team law, whose steering vector b "
+            "depends on the neighbours' z of the same sample: it needs a second exchange per "
+            "sample, which nhpbc launch does not make yet",
+            "set graph.wheeled_law: neighbours_frozen to launch this team (the earlier law, "
+            "not passive: docs/theory.md §9.6)",
         )
 
 

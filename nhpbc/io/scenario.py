@@ -63,6 +63,7 @@ from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
 from . import limits
 from .avoidance_builder import build_avoidance
 from .collector import collector_paused
+from .network_builder import NetworkPlan, build_network
 from .schema import (
     AgentSpec,
     CartPendulumControllerSpec,
@@ -96,6 +97,7 @@ class Scenario:
     source: Path | None = None
     graph: CommunicationGraph | None = None
     avoidance: Avoidance | None = None
+    network: NetworkPlan | None = None
 
     @property
     def name(self) -> str:
@@ -238,6 +240,9 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
     avoidance = None
     if spec.avoidance is not None:
         avoidance = build_avoidance(spec.avoidance, agents, base)
+    network = None
+    if spec.network is not None:
+        network = build_network(spec.network, spec.graph, graph, agents, spec.control_rate)
     return Scenario(
         spec=spec,
         agents=agents,
@@ -245,6 +250,7 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
         tolerances=spec.tolerances,
         graph=graph,
         avoidance=avoidance,
+        network=network,
     )
 
 
@@ -366,6 +372,7 @@ def build_team(
                     goal_r=None if law_spec.goal is None else law_spec.goal.r,
                     Q_r_goal=law_spec.Q_r_goal,
                     switch=BranchSwitch(**law_spec.switch.model_dump()),
+                    one_hop=spec.wheeled_law == "one_hop",
                     field=where,
                 )
             except ConfigurationError as error:

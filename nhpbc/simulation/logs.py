@@ -26,8 +26,29 @@ Array = npt.NDArray[np.float64]
 class Recorder:
     """Preallocated logs of a run, one block of arrays per group: the one log writer."""
 
-    def __init__(self, team: Team, groups: list[AgentGroup], rows: int) -> None:
+    def __init__(
+        self, team: Team, groups: list[AgentGroup], rows: int, network: Any = None
+    ) -> None:
         self.team = team
+        self.network = network
+        self.direct_edges: Array | None = None  # 0/1 per edge with scattering edges
+        if network is not None:
+            links = len(network.links)
+            self.net_seen = np.full((rows, links, network.dim), np.nan)
+            self.net_active = np.zeros((rows, links), dtype=bool)
+            self.net_age = np.full((rows, links), np.nan)
+            self.net_lost = np.zeros((rows, links), dtype=np.int64)
+            self.net_sent = np.zeros((rows, links), dtype=np.int64)
+            self.net_energy = np.zeros(rows)
+            if network.scattering is not None and team.graph is not None:
+                scattering_edges = {
+                    link.edge
+                    for link, flag in zip(network.links, network.scattering.mask, strict=True)
+                    if flag
+                }
+                self.direct_edges = np.array(
+                    [0.0 if edge.key in scattering_edges else 1.0 for edge in team.graph.edges]
+                )
         self.groups = groups
         self.rows = rows
         self.row = 0
@@ -108,7 +129,20 @@ class Recorder:
                 assert z is not None
                 block["z"][row] = z[group.members]
         if self.edges is not None and z is not None:
-            self.coupling[row], self.edge_errors[row] = coupling_of(self.edges, z)
+            self.coupling[row], self.edge_errors[row] = coupling_of(
+                self.edges, z, self.network, self.direct_edges
+            )
+        network = self.network
+        if network is not None:
+            seen = np.where(
+                (network.held_seq >= 0)[:, None], network.held[:, : network.dim], np.nan
+            )
+            self.net_seen[row] = seen
+            self.net_active[row] = network.active
+            self.net_age[row] = network.age(t)
+            self.net_lost[row] = network.counts.lost
+            self.net_sent[row] = network.counts.sent
+            self.net_energy[row] = network.stored_energy()
         avoidance = self.team.avoidance
         if avoidance is not None:
             for c in avoidance.contacts:
@@ -161,18 +195,23 @@ class Recorder:
                 logs,
                 coupling,
                 {edge.key: self.edge_errors[:rows, k] for k, edge in enumerate(graph.edges)},
+                None if self.network is None else self.net_energy[:rows],
             )
         avoidance_entry = None
         if team.avoidance is not None:
             avoidance_entry = avoidance_log(
                 team, self.min_distance[:rows], {k: v[:rows] for k, v in self.pair_logs.items()}
             )
+        network_entry = None
+        if self.network is not None:
+            network_entry = network_log(self.network, self.team.network_plan, self, rows)
         return SimulationResult(
             t=self.t[:rows].copy(),
             agents=logs,
             events=events,
             team=team_entry,
             avoidance=avoidance_entry,
+            network=network_entry,
         )
 
 
@@ -189,21 +228,56 @@ def edge_arrays(graph: Any, index: dict[str, int], dim: int) -> tuple[Any, ...]:
     )
 
 
-def coupling_of(edges: tuple[Any, ...], z: Array) -> tuple[float, Array]:
-    """(V_c, edge errors [E]) at the team's z [N, ℓ], from :func:`edge_arrays`."""
+def coupling_of(
+    edges: tuple[Any, ...], z: Array, network: Any = None, direct: Array | None = None
+) -> tuple[float, Array]:
+    """(V_c, edge errors [E]) at the team's z [N, ℓ], from :func:`edge_arrays`.
+
+    With a simulated ``network`` whose scattering edges store their energy in
+    their two springs (and the line, logged apart), V_c sums the ``direct``
+    edges [E] (0/1) and the springs.
+    """
     tails, heads, W, offsets, leaders, gains, targets = edges
     e = z[heads] - z[tails] - offsets
-    value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    waves = None if network is None else network.scattering
+    if waves is None:
+        value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    else:
+        value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))
+        value += waves.spring_energy(np.nan_to_num(z), network)
     if leaders.size:
         el = z[leaders] - targets
         value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
     return value, np.linalg.norm(e, axis=1)
 
 
+def network_log(network: Any, plan: Any, recorder: Recorder, rows: int) -> Any:
+    """The run's :class:`~nhpbc.network.simulated.NetworkLog`."""
+    from ..network.simulated import NetworkLog
+
+    return NetworkLog(
+        links=list(network.links),
+        seen=recorder.net_seen[:rows],
+        active=recorder.net_active[:rows],
+        age=recorder.net_age[:rows],
+        lost=recorder.net_lost[:rows],
+        sent=recorder.net_sent[:rows],
+        counts=network.counts,
+        channel=list(plan.channels),
+        energy=recorder.net_energy[:rows],
+        failed_at=dict(plan.agent_failures),
+        guarantee=plan.guarantee,
+    )
+
+
 def team_log(
-    team: Team, logs: dict[str, AgentLog], coupling: Array, edge_logs: dict[str, Array]
+    team: Team,
+    logs: dict[str, AgentLog],
+    coupling: Array,
+    edge_logs: dict[str, Array],
+    channel: Array | None = None,
 ) -> TeamLog:
-    """The team's logs: V_c, Σ H_d + V_c, edge errors, segments and leader errors."""
+    """The team's logs: V_c, Σ H_d + V_c (+ channel energy), edge errors, segments, leaders."""
     graph = team.graph
     members = [a.name for i, a in enumerate(team.agents) if i in team.cooperative]
     hamiltonians = np.sum([logs[name].H_d for name in members], axis=0)
@@ -217,7 +291,7 @@ def team_log(
     }
     return TeamLog(
         coupling=coupling,
-        lyapunov=hamiltonians + coupling,
+        lyapunov=hamiltonians + coupling + (0.0 if channel is None else channel),
         edge_errors=edge_logs,
         segment=team_segment,
         leader_errors=leader_logs,
@@ -332,8 +406,10 @@ def record_continuous(team: Team, run: ContinuousRun) -> SimulationResult:
         )
         if avoidance is not None:
             team.sense_groups(groups, states, sample.t, margin)  # type: ignore[arg-type]
+        live_modes = [sample.modes[g] for g, state in enumerate(states) if state is not None]
+        b = team.steering_array([gr for gr, _ in live], [st for _, st in live], live_modes, z)
         applied = [
-            None if state is None else group.applied_inputs(state, sample.modes[g], z, sample.t)
+            None if state is None else group.applied_inputs(state, sample.modes[g], z, sample.t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
         taus: list[Any] = [None if a is None else a.tau for a in applied]

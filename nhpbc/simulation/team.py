@@ -33,12 +33,15 @@ class Team:
         options: SimulationOptions,
         avoidance: Any = None,
         graph: Any = None,
+        network: Any = None,
     ) -> None:
         self.agents = list(agents)
         self.avoidance = avoidance
         if avoidance is not None:
             avoidance.reset()  # a run starts from nothing sensed, whatever ran before
         self.graph = graph
+        #: The built ``network:`` section (:class:`~nhpbc.io.network_builder.NetworkPlan`), if any.
+        self.network_plan = network
         # Closest approach per pair seen at true trajectory points: (distance, t).
         self.pair_minimum: dict[tuple[int, int], tuple[float, float]] = {}
         self.max_position = options.max_position
@@ -178,6 +181,103 @@ class Team:
                 z[group.members] = group.cooperative_variables(state)
         return z
 
+    def steering_array(
+        self, groups: list[AgentGroup], states: list[Any], modes: list[Any], z: Array | None
+    ) -> Array | None:
+        """Every agent's steering vector b [N, ℓ], sent with its z (zero rows: none sent).
+
+        None when no group sends one: a team without wheeled members under
+        the one-hop law (docs/theory.md §9.6) exchanges z only.
+        """
+        if z is None:
+            return None
+        b: Array | None = None
+        for group, state, mode in zip(groups, states, modes, strict=True):
+            rows = group.steering(state, mode, z)
+            if rows is None:
+                continue
+            if b is None:
+                b = np.zeros((len(self.agents), self.dim))
+            b[group.members] = rows
+        return b
+
+    @property
+    def sends_steering(self) -> bool:
+        """Some member sends a steering vector with its z (wheeled, one-hop law)."""
+        return any(
+            getattr(self.agents[i].controller, "one_hop", False)
+            and hasattr(self.agents[i].controller, "compute_team_steering")
+            for i in self.cooperative
+        )
+
+    def make_network(self, groups: list[AgentGroup], period: float) -> Any:
+        """The simulated network of the plan, attached to the groups (None without a plan)."""
+        plan = self.network_plan
+        if plan is None:
+            return None
+        from ..network.simulated import ScatteringChannel, SimulatedNetwork
+
+        dim = self.dim
+        width = 2 * dim if self.sends_steering else dim
+        scattering = np.array([c == "scattering" for c in plan.channels], dtype=bool)
+        if scattering.any():
+            width = max(width, dim + 1)  # a wave, then the energy it carries
+        network = SimulatedNetwork(
+            plan.links,
+            [agent.name for agent in self.agents],
+            dim,
+            width,
+            period,
+            plan.seed,
+            plan.agent_failures,
+        )
+        if scattering.any():
+            network.attach_scattering(
+                self._scattering(network, scattering, plan, ScatteringChannel)
+            )
+        for group in groups:
+            group.attach_network(network)
+        return network
+
+    def _scattering(self, network: Any, mask: Any, plan: Any, kind: Any) -> Any:
+        """The wave-variable ends of the scattering links, at rest on a rigid line at t = 0."""
+        assert self.graph is not None
+        dim = self.dim
+        z0 = np.zeros((len(self.agents), dim))
+        for i in self.cooperative:
+            agent = self.agents[i]
+            z0[i] = agent.controller.compute_cooperative_variable(agent.q0)  # type: ignore[attr-defined]
+        edges = {edge.key: edge for edge in self.graph.edges}
+        count = len(network.links)
+        weight = np.zeros((count, dim, dim))
+        sign = np.zeros(count)
+        x0 = np.zeros((count, dim))
+        reverse = np.zeros(count, dtype=np.int64)
+        pairs = {(lk.edge, lk.direction): k for k, lk in enumerate(network.links)}
+        for k, link in enumerate(network.links):
+            edge = edges[link.edge]
+            weight[k] = edge.weight
+            other = "head_to_tail" if link.direction == "tail_to_head" else "tail_to_head"
+            reverse[k] = pairs[(link.edge, other)]
+            # Both ends start on a rigid line of the edge's offset, halfway.
+            tail = 0.5 * (z0[self.index[edge.tail]] + z0[self.index[edge.head]] - edge.offset)
+            if link.direction == "head_to_tail":  # the receiver is the tail
+                sign[k], x0[k] = 1.0, tail
+            else:
+                sign[k], x0[k] = -1.0, tail + edge.offset
+        return kind(network, mask, np.asarray(plan.impedance), weight, sign, reverse, x0)
+
+    def message_values(self, z: Array, b: Array | None, width: int) -> Array:
+        """Every agent's outgoing message [N, width]: z, then b when the law sends one."""
+        if width == z.shape[1]:
+            return z
+        values = getattr(self, "_message_buffer", None)
+        if values is None or values.shape != (z.shape[0], width):
+            values = self._message_buffer = np.zeros((z.shape[0], width))
+        values[:, : z.shape[1]] = z
+        values[:, z.shape[1] : 2 * z.shape[1]] = 0.0 if b is None else b
+        return values
+
     def sense_groups(
         self,
         groups: list[AgentGroup],
@@ -231,8 +331,9 @@ class Team:
         z = self.cooperative_array(groups, states)
         if self.avoidance is not None:
             self.sense_groups(groups, states, None, 0.0)
+        b = self.steering_array(groups, states, modes, z)
         return [
-            group.applied_inputs(state, modes[g], z, t).tau
+            group.applied_inputs(state, modes[g], z, t, b).tau
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
 
@@ -363,7 +464,7 @@ def _probe(group: FamilyGroup, team: Team) -> bool:
         member = agent.model.reduce(agent.q0, x[group.index_p[j]])
         mode = agent.controller.initial_mode(0.0, member)
         if u is not None:
-            own = agent.controller.compute_team_input(member, mode, u[j])  # type: ignore[attr-defined]
+            own = agent.controller.compute_team_input(member, mode, u[j], None)  # type: ignore[attr-defined]
         else:
             own = agent.controller.compute_input(member, mode)
         scale = 1.0 + float(np.max(np.abs(own)))

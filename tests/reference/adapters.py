@@ -104,8 +104,17 @@ NEW = Package("nhpbc", nhpbc)
 
 
 def scenario_names() -> list[str]:
-    """The shipped scenarios, scenarios/*.yaml, by file stem."""
-    return sorted(path.stem for path in SCENARIOS.glob("*.yaml"))
+    """The shipped scenarios the reference can run, scenarios/*.yaml, by file stem.
+
+    Scenarios with a ``network:`` section (issue 14) are left out: the
+    reference predates the simulated network. They are run by
+    tests/test_scenarios.py and checked in tests/test_network.py.
+    """
+    return sorted(
+        path.stem
+        for path in SCENARIOS.glob("*.yaml")
+        if "network" not in (yaml.safe_load(path.read_text(encoding="utf-8")) or {})
+    )
 
 
 def scenario_data(name: str) -> dict[str, Any]:
@@ -166,9 +175,23 @@ def reference_data(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+def new_data(data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` for nhpbc: a team's wheeled members on the reference's law.
+
+    The reference predates the one-hop wheeled team law (docs/theory.md
+    §9.6), nhpbc's default since issue 14; the earlier law is kept as
+    ``graph.wheeled_law: neighbours_frozen`` and compared here. The one-hop
+    law has its own tests (tests/test_wheeled_team_law.py).
+    """
+    data = copy.deepcopy(data)
+    if isinstance(data.get("graph"), dict):
+        data["graph"].setdefault("wheeled_law", "neighbours_frozen")
+    return data
+
+
 def load_pair(data: dict[str, Any]) -> tuple[Any, Any]:
-    """(reference scenario on its per-agent path, nhpbc scenario as given)."""
-    return REFERENCE.load(reference_data(data)), NEW.load(data)
+    """(reference scenario on its per-agent path, nhpbc scenario on the reference's laws)."""
+    return REFERENCE.load(reference_data(data)), NEW.load(new_data(data))
 
 
 def load_pair_as_reference(data: dict[str, Any]) -> tuple[Any, Any]:
