@@ -104,7 +104,7 @@ def test_group_equals_the_per_agent_path_at_random_states(name):
         s_batch = group.evaluate(x)
         s_single = [g.evaluate(x) for g in single]
         modes_batch = group.initial_modes(0.0, s_batch) if modes is None else modes.astype(np.int64)
-        modes_single = [[int(m)] for m in modes_batch]
+        modes_single = [np.asarray(m, dtype=np.int64) for m in modes_batch]  # one agent: no axis
         z = team.cooperative_array(batched, [s_batch])
         assert np.array_equal(z, team.cooperative_array(single, s_single))
         if team.avoidance is not None:
@@ -396,7 +396,7 @@ def _goal_fixture(name: str, n: int = 12):
 def _per_agent_modes(group, modes):
     from nhpbc.controllers.pcd_controller import PcdMode
 
-    return [[PcdMode(np.asarray(modes.branch[j]), modes.aim[j])] for j in range(len(group))]
+    return [PcdMode(np.asarray(modes.branch[j]), modes.aim[j]) for j in range(len(group))]
 
 
 @pytest.mark.parametrize("name", list(GOAL_VARIANTS))

@@ -11,28 +11,37 @@ them together, with arrays over its members, for
   repulsion;
 - the logs: H_d, V_d, constraint residuals and branch codes.
 
-:class:`PerAgentGroup` is the general case: one agent, its model and
-controller called as they are. Batched groups (:mod:`nhpbc.simulation.batch`)
-take agents of one model and one controller family and replace the per-agent
-calls by array expressions; a test checks each against the per-agent path to
-round-off.
+:class:`FamilyGroup` is the general case: agents of one model class and one
+law class, stacked (:mod:`nhpbc.batching`) and evaluated with the family's
+own methods over a batch axis. :class:`PerAgentGroup` calls one agent's
+model and controller as they are, for a law that does not batch (or a lone
+agent); tests check both against each other to round-off.
 
-Modes: a group keeps its members' modes: :class:`PerAgentGroup` a list of
-one mode, :class:`FamilyGroup` the law's own mode over the batch (integer
-arrays with a leading axis).
+Modes: a group keeps its members' modes as the law's own
+:data:`~nhpbc.controllers.controller.Mode`: over the batch for a
+:class:`FamilyGroup` (integer arrays with a leading axis), without a batch
+axis for the one agent of a :class:`PerAgentGroup`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
+from ..controllers.controller import Mode
 from ..linalg import mtv
 from ..models.actuator_limits import KNEE, Saturated, saturate
+from ..models.model import ReducedState
+
+if TYPE_CHECKING:
+    from ..collision.avoidance import Avoidance
+    from ..network.simulated import SimulatedNetwork
+    from ..team.graph import LocalCoupling
+    from .options import Agent
 
 Array = npt.NDArray[np.float64]
 
@@ -50,10 +59,10 @@ class AgentGroup(ABC):
     """
 
     members: npt.NDArray[np.int64]
-    agents: list[Any]
+    agents: list[Agent]
     cooperative: bool = False
 
-    def __init__(self, agents: Sequence[Any], members: Sequence[int], offsets: Sequence[int]):
+    def __init__(self, agents: Sequence[Agent], members: Sequence[int], offsets: Sequence[int]):
         """Build it.
 
         Args:
@@ -92,32 +101,32 @@ class AgentGroup(ABC):
     # -- plant -----------------------------------------------------------------
 
     @abstractmethod
-    def evaluate(self, x: Array) -> Any:
+    def evaluate(self, x: Array) -> ReducedState:
         """The members' reduced states at the team state ``x`` (group-defined object)."""
 
     @abstractmethod
-    def positions(self, state: Any) -> Array:
+    def positions(self, state: ReducedState) -> Array:
         """Q of every member [N, n]."""
 
     @abstractmethod
-    def velocities(self, state: Any) -> tuple[Array, Array]:
+    def velocities(self, state: ReducedState) -> tuple[Array, Array]:
         """(q̇ [N, n], ν [N, r]) of every member."""
 
-    def reduced_momenta(self, state: Any) -> Array:
+    def reduced_momenta(self, state: ReducedState) -> Array:
         """p̃ of every member [N, r]."""
         return np.atleast_2d(state.p_t)
 
     @abstractmethod
-    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+    def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
         """(q̇ [N, n], ṗ̃ [N, r]) under the inputs ``tau`` [N, m]."""
 
-    def actuator_speeds(self, state: Any) -> Array:
+    def actuator_speeds(self, state: ReducedState) -> Array:
         """Y = F̃ᵀ ν of every member [N, m]: the rates of the actuated joints."""
         _, nu = self.velocities(state)
         F_t = np.broadcast_to(state.F_t, (len(self), self.r, self.m))  # F̃ may be constant
         return mtv(F_t, nu)  # type: ignore[no-any-return]
 
-    def saturate(self, state: Any, tau: Array) -> Saturated:
+    def saturate(self, state: ReducedState, tau: Array) -> Saturated:
         """What the members' actuators deliver for the commanded ``tau`` [N, m].
 
         Every member's τ is clipped to its speed-dependent interval
@@ -130,12 +139,12 @@ class AgentGroup(ABC):
         return saturate(tau, y, self.effort, self.velocity, self.knee)
 
     def applied_inputs(
-        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+        self, state: ReducedState, modes: Mode, z: Array | None, t: float, b: Array | None = None
     ) -> Saturated:
         """The law's τ [N, m] (:meth:`inputs`) as the actuators deliver it (:meth:`saturate`)."""
         return self.saturate(state, np.asarray(self.inputs(state, modes, z, t, b), dtype=float))
 
-    def attach_avoidance(self, avoidance: Any) -> None:
+    def attach_avoidance(self, avoidance: Avoidance) -> None:
         """Read the sensed repulsion; by default no member may react (they stay obstacles).
 
         Groups whose law takes the repulsion (the wheeled ones) override this.
@@ -158,13 +167,13 @@ class AgentGroup(ABC):
 
     # -- law -------------------------------------------------------------------
 
-    def cooperative_variables(self, state: Any) -> Array | None:
+    def cooperative_variables(self, state: ReducedState) -> Array | None:
         """Z of every member [N, ℓ] (None unless ``cooperative``)."""
         return None
 
     @abstractmethod
     def inputs(
-        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+        self, state: ReducedState, modes: Mode, z: Array | None, t: float, b: Array | None = None
     ) -> Array:
         """τ [N, m] of every member.
 
@@ -179,12 +188,12 @@ class AgentGroup(ABC):
                 (:meth:`steering`); a member reads only its neighbours' rows.
         """
 
-    def attach_network(self, network: Any) -> None:
+    def attach_network(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' messages from a simulated network (team members only)."""
         if self.cooperative:
             raise NotImplementedError(f"{type(self).__name__} cannot read a network")
 
-    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+    def steering(self, state: ReducedState, modes: Mode, z: Array | None) -> Array | None:
         """The members' steering vectors b = Ψ_sᵀ A_s Q_r v_ω [N, ℓ], sent with z.
 
         None when no member sends one (only wheeled members under the one-hop
@@ -195,12 +204,12 @@ class AgentGroup(ABC):
     # -- modes -----------------------------------------------------------------
 
     @abstractmethod
-    def initial_modes(self, t: float, state: Any) -> Any:
+    def initial_modes(self, t: float, state: ReducedState) -> Mode:
         """The members' modes at the start."""
 
     def settle(
-        self, t: float, state: Any, modes: Any, z: Array | None
-    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
+        self, t: float, state: ReducedState, modes: Mode, z: Array | None
+    ) -> tuple[Mode, list[tuple[int, str, int, int]]]:
         """Apply every transition whose guard is already positive.
 
         Returns the new modes and, for each transition made, (member position,
@@ -211,35 +220,35 @@ class AgentGroup(ABC):
     #: Names of the members' guards (one law per group).
     guard_names: tuple[str, ...] = ()
 
-    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+    def guards(self, t: float, state: ReducedState, modes: Mode, z: Array | None) -> Array:
         """Guard values of every member [N, len(guard_names)]; > 0 fires."""
         return np.zeros((len(self), 0))
 
     def apply(
-        self, t: float, state: Any, modes: Any, member: int, guard: int
-    ) -> tuple[Any, int, int]:
+        self, t: float, state: ReducedState, modes: Mode, member: int, guard: int
+    ) -> tuple[Mode, int, int]:
         """Fire guard ``guard`` of member ``member`` only: (modes, branch before, after)."""
         raise NotImplementedError(f"{type(self).__name__} has no guards")
 
     @abstractmethod
-    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+    def branch_codes(self, modes: Mode) -> npt.NDArray[np.int64]:
         """Branch code of each member's mode [N]."""
 
     # -- logs ------------------------------------------------------------------
 
     @abstractmethod
-    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+    def energies(self, state: ReducedState, modes: Mode) -> tuple[Array, Array]:
         """(H_d [N], V_d [N]) at ``state`` (after :meth:`inputs` at the same state)."""
 
     @abstractmethod
-    def momenta(self, state: Any) -> Array:
+    def momenta(self, state: ReducedState) -> Array:
         """Full momenta p [N, n]."""
 
     @abstractmethod
-    def residuals(self, state: Any) -> Array:
+    def residuals(self, state: ReducedState) -> Array:
         """Max |A(q)ᵀ q̇| of every member [N] (0 without constraints)."""
 
-    def matching(self, state: Any, modes: Any) -> Array:
+    def matching(self, state: ReducedState, modes: Mode) -> Array:
         """Largest matching-condition residual of every member [N] (NaN: nothing to match)."""
         return np.full(len(self), np.nan)
 
@@ -255,7 +264,7 @@ class NetworkArrays:
     with zero weights on the member's own z (an exact +0).
     """
 
-    def __init__(self, couplings: Sequence[Any], index: dict[str, int], dim: int) -> None:
+    def __init__(self, couplings: Sequence[LocalCoupling], index: dict[str, int], dim: int) -> None:
         """Build it.
 
         Args:
@@ -286,11 +295,11 @@ class NetworkArrays:
             self.stiffness[i] = coupling.stiffness()
         self.any_leader = bool(np.any(self.has_leader))
         self.receivers = [index[c.agent] for c in couplings]
-        self.net: Any = None
+        self.net: SimulatedNetwork | None = None
         self.link: npt.NDArray[np.int64] | None = None
         self._cache: tuple[int, Array, Array] | None = None
 
-    def attach(self, network: Any) -> None:
+    def attach(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' z from what ``network`` delivered, not from the team's z.
 
         A member then sums only the links its receiver holds as active (a
@@ -309,6 +318,7 @@ class NetworkArrays:
         columns, with active 0 (docs/theory.md §9.7).
         """
         net = self.net
+        assert net is not None, "attach() a network first"
         if self._cache is None or self._cache[0] != net.version:
             assert self.link is not None
             ok = self.link >= 0
@@ -377,7 +387,7 @@ class PerAgentGroup(AgentGroup):
     member's neighbours' z are read from the team's z rows of its neighbours.
     """
 
-    def __init__(self, agent: Any, member: int, offset: int, index: dict[str, int]) -> None:
+    def __init__(self, agent: Agent, member: int, offset: int, index: dict[str, int]) -> None:
         """Build it.
 
         Args:
@@ -389,12 +399,12 @@ class PerAgentGroup(AgentGroup):
         super().__init__([agent], [member], [offset])
         self.agent = agent
         self.model = agent.model
-        self.controller = agent.controller
-        self.cooperative = bool(getattr(agent.controller, "cooperative", False))
+        # A Controller, or a team law with the team interface of nhpbc.team.
+        controller: Any = agent.controller
+        self.controller = controller
+        self.cooperative = bool(getattr(controller, "cooperative", False))
         self._neighbours = (
-            [(name, index[name]) for name in agent.controller.neighbours]
-            if self.cooperative
-            else []
+            [(name, index[name]) for name in controller.neighbours] if self.cooperative else []
         )
         self._q = self.index_q[0]
         self._p = self.index_p[0]
@@ -404,7 +414,7 @@ class PerAgentGroup(AgentGroup):
         self._arrays: NetworkArrays | None = None
         self._u: Array | None = None
 
-    def attach_network(self, network: Any) -> None:
+    def attach_network(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' messages from ``network`` (through the team law's array API)."""
         if not self.cooperative:
             return
@@ -412,24 +422,24 @@ class PerAgentGroup(AgentGroup):
         self._arrays = NetworkArrays([self.controller.coupling], self._index, dim)
         self._arrays.attach(network)
 
-    def _received_input(self, state: Any, z: Array | None) -> Array:
+    def _received_input(self, state: ReducedState, z: Array | None) -> Array:
         assert self._arrays is not None
         own = self.controller.compute_cooperative_variable(state.q)[None, :]
         return self._arrays.compute(own, None)[0]  # type: ignore[no-any-return]
 
-    def evaluate(self, x: Array) -> Any:
+    def evaluate(self, x: Array) -> ReducedState:
         """The agent's reduced state."""
         return self.model.reduce(x[self._q], x[self._p])
 
-    def positions(self, state: Any) -> Array:
+    def positions(self, state: ReducedState) -> Array:
         """Q [1, n]."""
         return state.q[None, :]
 
-    def velocities(self, state: Any) -> tuple[Array, Array]:
+    def velocities(self, state: ReducedState) -> tuple[Array, Array]:
         """(q̇ [1, n], ν [1, r])."""
         return state.qdot[None, :], state.nu[None, :]
 
-    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+    def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
         """The model's right-hand side."""
         qdot, p_t_dot = self.model.dynamics(state, tau[0])
         return qdot[None, :], p_t_dot[None, :]
@@ -444,47 +454,47 @@ class PerAgentGroup(AgentGroup):
         assert z is not None
         return {name: z[j] for name, j in self._neighbours}
 
-    def cooperative_variables(self, state: Any) -> Array | None:
+    def cooperative_variables(self, state: ReducedState) -> Array | None:
         """Z [1, ℓ]."""
         if not self.cooperative:
             return None
         return self.controller.compute_cooperative_variable(state.q)[None, :]
 
-    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+    def steering(self, state: ReducedState, modes: Mode, z: Array | None) -> Array | None:
         """[1, ℓ]: the controller's steering vector (None if it sends none)."""
         send = getattr(self.controller, "compute_steering", None)
         if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
             return None
         if self._arrays is not None:
             u = self._received_input(state, z)
-            b = self.controller.compute_team_steering(state, modes[0], u)
+            b = self.controller.compute_team_steering(state, modes, u)
             return np.asarray(b, dtype=float)[None, :]
-        return np.asarray(send(state, modes[0], self.neighbour_z(z)), dtype=float)[None, :]
+        return np.asarray(send(state, modes, self.neighbour_z(z)), dtype=float)[None, :]
 
     def inputs(
-        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+        self, state: ReducedState, modes: Mode, z: Array | None, t: float, b: Array | None = None
     ) -> Array:
         """τ [1, m] from the controller."""
         if self._arrays is not None:
             self._u = self._received_input(state, z)
             pull = self._arrays.pull(None)
             tau = self.controller.compute_team_input(
-                state, modes[0], self._u, None if pull is None else pull[0]
+                state, modes, self._u, None if pull is None else pull[0]
             )
             return np.asarray(tau, dtype=float)[None, :]
         if self.cooperative:
             if b is None:
-                tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+                tau = self.controller.compute_input(state, modes, self.neighbour_z(z))
             else:
                 steering = {name: b[j] for name, j in self._neighbours}
                 tau = self.controller.compute_input(
-                    state, modes[0], self.neighbour_z(z), neighbour_steering=steering
+                    state, modes, self.neighbour_z(z), neighbour_steering=steering
                 )
         else:
-            tau = self.controller.compute_input(state, modes[0])
+            tau = self.controller.compute_input(state, modes)
         return np.asarray(tau, dtype=float)[None, :]
 
-    def _guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
+    def _guards(self, t: float, state: ReducedState, mode: Mode, z: Array | None) -> Array:
         """The controller's guards (a team member's also see its neighbours' z)."""
         if self._arrays is not None:
             return self.controller.compute_team_guards(
@@ -494,76 +504,76 @@ class PerAgentGroup(AgentGroup):
             return self.controller.compute_guards(t, state, mode, self.neighbour_z(z))
         return self.controller.compute_guards(t, state, mode)
 
-    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+    def guards(self, t: float, state: ReducedState, modes: Mode, z: Array | None) -> Array:
         """[1, G]: the controller's guards."""
-        return np.asarray(self._guards(t, state, modes[0], z), dtype=float).reshape(1, -1)
+        return np.asarray(self._guards(t, state, modes, z), dtype=float).reshape(1, -1)
 
     def apply(
-        self, t: float, state: Any, modes: Any, member: int, guard: int
-    ) -> tuple[Any, int, int]:
+        self, t: float, state: ReducedState, modes: Mode, member: int, guard: int
+    ) -> tuple[Mode, int, int]:
         """The controller's transition on guard ``guard``."""
-        before = int(self.controller.branch_code(modes[0]))
-        modes = [self.controller.transition(t, state, modes[0], guard)]
-        return modes, before, int(self.controller.branch_code(modes[0]))
+        before = int(self.controller.branch_code(modes))
+        modes = self.controller.transition(t, state, modes, guard)
+        return modes, before, int(self.controller.branch_code(modes))
 
-    def initial_modes(self, t: float, state: Any) -> Any:
-        """[the controller's initial mode]."""
-        return [self.controller.initial_mode(t, state)]
+    def initial_modes(self, t: float, state: ReducedState) -> Mode:
+        """The controller's initial mode (a lone agent's mode has no batch axis)."""
+        return self.controller.initial_mode(t, state)
 
     def settle(
-        self, t: float, state: Any, modes: Any, z: Array | None
-    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
+        self, t: float, state: ReducedState, modes: Mode, z: Array | None
+    ) -> tuple[Mode, list[tuple[int, str, int, int]]]:
         """Fire the controller's positive guards, one at a time."""
         controller = self.controller
         if not controller.guard_names:
             return modes, []
-        made = []
+        made: list[tuple[int, str, int, int]] = []
         for _ in range(MAX_INSTANT_TRANSITIONS):
-            firing = np.flatnonzero(self._guards(t, state, modes[0], z) > 0.0)
+            firing = np.flatnonzero(self._guards(t, state, modes, z) > 0.0)
             if firing.size == 0:
                 return modes, made
             guard = int(firing[0])
-            before = controller.branch_code(modes[0])
-            modes[0] = controller.transition(t, state, modes[0], guard)
+            before = controller.branch_code(modes)
+            modes = controller.transition(t, state, modes, guard)
             made.append(
                 (
                     0,
                     controller.guard_names[guard],
                     int(before),
-                    int(controller.branch_code(modes[0])),
+                    int(controller.branch_code(modes)),
                 )
             )
         raise RuntimeError(f"{self.agent.name}: guards keep firing at t = {t}")
 
-    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+    def branch_codes(self, modes: Mode) -> npt.NDArray[np.int64]:
         """[branch code]."""
-        return np.asarray(self.controller.branch_code(modes[0]), dtype=np.int64).reshape(1)
+        return np.asarray(self.controller.branch_code(modes), dtype=np.int64).reshape(1)
 
-    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+    def energies(self, state: ReducedState, modes: Mode) -> tuple[Array, Array]:
         """([H_d], [V_d])."""
         if self._arrays is not None and self._u is not None:
-            energy = self.controller.compute_team_energy(state, modes[0], self._u)
+            energy = self.controller.compute_team_energy(state, modes, self._u)
             return np.array([energy.H_d]), np.array([energy.V_d])
-        energy = self.controller.compute_energy(state, modes[0])
+        energy = self.controller.compute_energy(state, modes)
         return np.array([energy.H_d]), np.array([energy.V_d])
 
-    def momenta(self, state: Any) -> Array:
+    def momenta(self, state: ReducedState) -> Array:
         """P [1, n]."""
         return state.p[None, :]
 
-    def residuals(self, state: Any) -> Array:
+    def residuals(self, state: ReducedState) -> Array:
         """[max |Aᵀ q̇|]."""
         res = self.model.constraint_residual(state.q, state.qdot)
         return np.array([float(np.max(np.abs(res))) if res.size else 0.0])
 
-    def matching(self, state: Any, modes: Any) -> Array:
+    def matching(self, state: ReducedState, modes: Mode) -> Array:
         """[largest matching residual] for an underactuated law, else [NaN]."""
         model = self.model
         if not (
             hasattr(self.controller, "compute_matching_residuals") and model.m < model.n - model.k
         ):
             return np.array([np.nan])
-        kinetic, potential = self.controller.compute_matching_residuals(state, modes[0])
+        kinetic, potential = self.controller.compute_matching_residuals(state, modes)
         return np.array([float(np.max(np.abs(np.concatenate([kinetic, potential]))))])
 
 
@@ -581,7 +591,7 @@ class FamilyGroup(AgentGroup):
 
     def __init__(
         self,
-        agents: Sequence[Any],
+        agents: Sequence[Agent],
         members: Sequence[int],
         offsets: Sequence[int],
         index: dict[str, int],
@@ -600,10 +610,15 @@ class FamilyGroup(AgentGroup):
 
         super().__init__(agents, members, offsets)
         self.model = stack([agent.model for agent in self.agents])
-        self.controller = stack([agent.controller for agent in self.agents])
+        # The members' law stacked: a Controller, or a team law (nhpbc.team).
+        self.controller: Any = stack([agent.controller for agent in self.agents])
         self.cooperative = bool(getattr(self.controller, "cooperative", False))
         self.network = (
-            NetworkArrays([agent.controller.coupling for agent in self.agents], index, dim)
+            NetworkArrays(
+                [agent.controller.coupling for agent in self.agents],  # type: ignore[attr-defined]
+                index,
+                dim,
+            )
             if self.cooperative
             else None
         )
@@ -611,7 +626,7 @@ class FamilyGroup(AgentGroup):
         self._u: Array | None = None
         self._pull: Array | None = None
 
-    def attach_avoidance(self, avoidance: Any) -> None:
+    def attach_avoidance(self, avoidance: Avoidance) -> None:
         """Nothing to do: a member's law reads its sensed repulsion itself.
 
         The stacked laws hold the members' repulsions as one
@@ -619,40 +634,40 @@ class FamilyGroup(AgentGroup):
         avoidance layer's arrays.
         """
 
-    def evaluate(self, x: Array) -> Any:
+    def evaluate(self, x: Array) -> ReducedState:
         """The members' reduced state [N, ...]."""
         return self.model.reduce(x[self.index_q], x[self.index_p])
 
-    def positions(self, state: Any) -> Array:
+    def positions(self, state: ReducedState) -> Array:
         """Q [N, n]."""
         return state.q  # type: ignore[no-any-return]
 
-    def velocities(self, state: Any) -> tuple[Array, Array]:
+    def velocities(self, state: ReducedState) -> tuple[Array, Array]:
         """(q̇ [N, n], ν [N, r])."""
         return state.qdot, state.nu
 
-    def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
+    def dynamics(self, state: ReducedState, tau: Array) -> tuple[Array, Array]:
         """The model's right-hand side over the group."""
         return self.model.dynamics(state, tau)  # type: ignore[no-any-return]
 
-    def cooperative_variables(self, state: Any) -> Array | None:
+    def cooperative_variables(self, state: ReducedState) -> Array | None:
         """Z [N, ℓ]."""
         if not self.cooperative:
             return None
         return self.controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]
 
-    def attach_network(self, network: Any) -> None:
+    def attach_network(self, network: SimulatedNetwork) -> None:
         """The members read their neighbours' z (and b) from ``network``'s held messages."""
         if self.network is not None:
             self.network.attach(network)
 
-    def _network_input(self, state: Any, z: Array | None) -> Array:
+    def _network_input(self, state: ReducedState, z: Array | None) -> Array:
         assert self.network is not None
         if z is not None:
             return self.network.compute(z[self.members], z)
         return self.network.compute(self.controller.compute_cooperative_variable(state.q), None)
 
-    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+    def steering(self, state: ReducedState, modes: Mode, z: Array | None) -> Array | None:
         """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
         send = getattr(self.controller, "compute_team_steering", None)
         if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
@@ -660,7 +675,7 @@ class FamilyGroup(AgentGroup):
         return send(state, modes, self._network_input(state, z))  # type: ignore[no-any-return]
 
     def inputs(
-        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+        self, state: ReducedState, modes: Mode, z: Array | None, t: float, b: Array | None = None
     ) -> Array:
         """τ [N, m] from the law (team members: with their network input)."""
         if self.cooperative:
@@ -670,20 +685,20 @@ class FamilyGroup(AgentGroup):
             return self.controller.compute_team_input(state, modes, self._u, self._pull)  # type: ignore[no-any-return]
         return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
 
-    def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:
+    def guards(self, t: float, state: ReducedState, modes: Mode, z: Array | None) -> Array:
         """Every member's guards [N, G] (team members: with their network input)."""
         if self.cooperative:
             u = self._network_input(state, z)
             return self.controller.compute_team_guards(t, state, modes, u)  # type: ignore[no-any-return]
         return self.controller.compute_guards(t, state, modes)  # type: ignore[no-any-return]
 
-    def initial_modes(self, t: float, state: Any) -> Any:
+    def initial_modes(self, t: float, state: ReducedState) -> Mode:
         """The law's initial mode, over the group."""
         return self.controller.initial_mode(t, state)
 
     def settle(
-        self, t: float, state: Any, modes: Any, z: Array | None
-    ) -> tuple[Any, list[tuple[int, str, int, int]]]:
+        self, t: float, state: ReducedState, modes: Mode, z: Array | None
+    ) -> tuple[Mode, list[tuple[int, str, int, int]]]:
         """Fire each member's first positive guard, again until none is positive."""
         if not self.guard_names:
             return modes, []
@@ -703,8 +718,8 @@ class FamilyGroup(AgentGroup):
         raise RuntimeError(f"{self.names}: guards keep firing at t = {t}")
 
     def apply(
-        self, t: float, state: Any, modes: Any, member: int, guard: int
-    ) -> tuple[Any, int, int]:
+        self, t: float, state: ReducedState, modes: Mode, member: int, guard: int
+    ) -> tuple[Mode, int, int]:
         """Fire guard ``guard`` of member ``member`` only (the others get -1: stay)."""
         chosen = np.full(len(self), -1, dtype=np.int64)
         chosen[member] = guard
@@ -712,12 +727,12 @@ class FamilyGroup(AgentGroup):
         modes = self.controller.transition(t, state, modes, chosen)
         return modes, before, int(self.branch_codes(modes)[member])
 
-    def branch_codes(self, modes: Any) -> npt.NDArray[np.int64]:
+    def branch_codes(self, modes: Mode) -> npt.NDArray[np.int64]:
         """Branch code of each member [N]."""
         codes = np.asarray(self.controller.branch_code(modes), dtype=np.int64)
         return codes if codes.ndim else np.full(len(self), int(codes))
 
-    def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
+    def energies(self, state: ReducedState, modes: Mode) -> tuple[Array, Array]:
         """(H_d [N], V_d [N]) (team members: at the network input of the last inputs)."""
         if self.cooperative:
             assert self._u is not None
@@ -727,11 +742,11 @@ class FamilyGroup(AgentGroup):
         count = (len(self),)
         return np.broadcast_to(energy.H_d, count), np.broadcast_to(energy.V_d, count)
 
-    def momenta(self, state: Any) -> Array:
+    def momenta(self, state: ReducedState) -> Array:
         """P [N, n]."""
         return state.p  # type: ignore[no-any-return]
 
-    def matching(self, state: Any, modes: Any) -> Array:
+    def matching(self, state: ReducedState, modes: Mode) -> Array:
         """Largest matching residual of each member [N] (NaN: F̃ produces every force)."""
         model = self.model
         check = getattr(self.controller, "compute_matching_residuals", None)
@@ -741,7 +756,7 @@ class FamilyGroup(AgentGroup):
         both = np.concatenate([np.abs(kinetic), np.abs(potential)], axis=-1)
         return np.max(both, axis=-1, initial=0.0)  # type: ignore[no-any-return]
 
-    def residuals(self, state: Any) -> Array:
+    def residuals(self, state: ReducedState) -> Array:
         """Max |Aᵀ q̇| of each member [N]."""
         residual = self.model.constraint_residual(state.q, state.qdot)
         if residual.shape[-1] == 0:

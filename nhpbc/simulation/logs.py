@@ -337,7 +337,7 @@ def _rows_at_once(
     width = agent.model.n + agent.model.n - agent.model.k
     X = np.concatenate([np.concatenate([s.x[sq], s.x[sp]]) for s in samples])
     batch = FamilyGroup([agent] * rows, [i] * rows, np.arange(rows) * width, team.index, 0)
-    modes = _stack_modes([s.modes[g][0] for s in samples])
+    modes = _stack_modes([s.modes[g] for s in samples])
     try:
         state = batch.evaluate(X)
         tau = np.asarray(batch.inputs(state, modes, None, 0.0))
@@ -346,9 +346,7 @@ def _rows_at_once(
     except Exception:  # noqa: BLE001 - a law written for one agent at a time: row by row
         return None
     for row in (0, rows - 1):
-        own = agent.controller.compute_input(
-            team.reduce(i, samples[row].x), samples[row].modes[g][0]
-        )
+        own = agent.controller.compute_input(team.reduce(i, samples[row].x), samples[row].modes[g])
         if not np.all(np.abs(tau[row] - own) <= 1e-9 * (1.0 + float(np.max(np.abs(own))))):
             return None
     _, nu = batch.velocities(state)

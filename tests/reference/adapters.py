@@ -196,7 +196,7 @@ def load_pair(data: dict[str, Any]) -> tuple[Any, Any]:
 
 def load_pair_as_reference(data: dict[str, Any]) -> tuple[Any, Any]:
     """Like :func:`load_pair`, with nhpbc's actuator limits off (the reference has none)."""
-    return REFERENCE.load(reference_data(data)), NEW.load(without_limits(data))
+    return REFERENCE.load(reference_data(data)), NEW.load(new_data(without_limits(data)))
 
 
 def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[Any, Any, Any, Any]:
