@@ -25,8 +25,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CLIENT = ROOT / "docs" / "examples" / "join_agent.py"
 
 
-def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> Path:
-    """A shipped scenario, sampled at 100 Hz, shortened, with absolute URDF paths."""
+def scenario_copy(
+    folder: Path, name: str, duration: float, extra: str = "", wheeled_law: str | None = None
+) -> Path:
+    """A shipped scenario, sampled at 100 Hz, shortened, with absolute URDF paths.
+
+    ``wheeled_law`` sets ``graph.wheeled_law`` (default: the scenario's, one_hop).
+    """
     text = (ROOT / "scenarios" / f"{name}.yaml").read_text(encoding="utf-8")
     text = re.sub(
         r"^duration: .*$",
@@ -36,10 +41,9 @@ def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> 
         flags=re.MULTILINE,
     )
     text = text.replace("../urdf/", f"{ROOT}/urdf/")
-    if re.search(r"^graph:", text, flags=re.MULTILINE):
-        # nhpbc launch does not make the one-hop law's second exchange (yet).
-        frozen = "graph:\n  wheeled_law: neighbours_frozen\n"
-        text = re.sub(r"^graph:\n", frozen, text, count=1, flags=re.MULTILINE)
+    if wheeled_law is not None:
+        law = f"graph:\n  wheeled_law: {wheeled_law}\n"
+        text = re.sub(r"^graph:\n", law, text, count=1, flags=re.MULTILINE)
     path = folder / f"{name}.yaml"
     path.write_text(text, encoding="utf-8")
     return path
@@ -172,18 +176,23 @@ def router():
 
 
 @pytest.mark.parametrize(
-    ("name", "workers", "through_router"),
+    ("name", "workers", "through_router", "wheeled_law"),
     [
-        ("valk2018_pendulums", None, False),
-        ("ddr_formation", "2", True),
-        ("paper_heterogeneous", "2", False),
+        ("valk2018_pendulums", None, False, None),
+        # The one-hop law (the default): b makes a second exchange per sample.
+        ("ddr_formation", "2", True, None),
+        ("ddr_formation", None, False, None),
+        ("paper_heterogeneous", "2", False, None),
+        ("paper_heterogeneous", None, False, "neighbours_frozen"),
     ],
 )
-def test_lockstep_equals_the_sampled_run(tmp_path, valk, request, name, workers, through_router):
+def test_lockstep_equals_the_sampled_run(
+    tmp_path, valk, request, name, workers, through_router, wheeled_law
+):
     if name == "valk2018_pendulums":
         path, single = valk
     else:
-        path = scenario_copy(tmp_path, name, 0.4)
+        path = scenario_copy(tmp_path, name, 0.4, wheeled_law=wheeled_law)
         single = tmp_path / "run"
         main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"])
     out = tmp_path / "launch"
@@ -198,7 +207,9 @@ def test_lockstep_equals_the_sampled_run(tmp_path, valk, request, name, workers,
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert code == reference["exit_code"]
     assert summary["distributed"]["mode"] == "lockstep"
-    assert summary["distributed"]["processes"] == (int(workers) if workers else 3)
+    assert summary["distributed"]["processes"] == (
+        int(workers) if workers else len(reference["agents"])
+    )
     assert summary["distributed"]["dropped"] == []
     transport = f"zenoh client of {endpoint}" if endpoint else "zenoh peers"
     assert summary["distributed"]["transport"] == transport

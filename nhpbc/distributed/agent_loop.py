@@ -9,6 +9,14 @@ neighbours' messages of the same control sample: their z (the rows of the
 team's z that the hosted laws read) and, with avoidance, their pose and
 velocity (the rows of the sensing).
 
+A team whose law sends steering vectors (wheeled members under the one-hop
+law, docs/theory.md §9.6) makes two exchanges per control sample, because
+b_j depends on the z of j's neighbours at that same sample: (1) publish z
+(and pose), gather the neighbours' z; (2) settle the guards, compute the
+hosted wheeled members' b from the team's z as held here, publish b on its
+own key, gather the neighbours' b of that sample; then τ. Rows of agents
+that send no b are zero, as in :meth:`Team.steering_array`.
+
 Two ways to pace it:
 
 - ``lockstep``: simulated time. At sample k the process publishes its
@@ -23,13 +31,16 @@ Two ways to pace it:
   arrived (:class:`~nhpbc.network.inbox.Inbox`), its initial value before the
   first. Latencies, losses and deadline misses are measured.
 
-A neighbour from whom nothing has come for ``network.timeout`` seconds (wall
-clock; in lockstep any message counts, since a live neighbour may itself be
-waiting), and who has not sent the run's last sample (then it has finished),
-is silent: it is dropped, its edges leave the hosted laws (an
-exact zero: their weights, or for an agent stepped on its own the z that
-makes its error zero), its last pose stays as an obstacle at rest, and it
-is reported with the sample at which it was dropped (``failed_at``).
+A neighbour is silent when one of its keys that this process reads (z,
+b, pose) has brought nothing for ``network.timeout`` seconds (wall clock; in
+lockstep any message counts, resent ones too, since a live neighbour may
+itself be waiting; a key never heard from counts after
+:data:`STARTUP_GRACE`), and it has not sent the run's last sample on every
+such key (then it has finished). A silent neighbour is dropped: its edges
+leave the hosted laws (an exact zero: their weights, or for an agent
+stepped on its own the z that makes its error zero; its b becomes zero),
+its last pose stays as an obstacle at rest, and it is reported with the
+sample at which it was dropped (``failed_at``).
 """
 
 from __future__ import annotations
@@ -79,7 +90,7 @@ class Part:
         result: their logs (the avoidance log covers the whole team as sensed here).
         dropped: neighbours it found silent: ``{name: {"failed_at": t, "last_heard": t}}``
             [s, simulated time].
-        latency: per sender and kind (``"a/z"``), the latencies of the messages
+        latency: per sender and kind (``"a/z"``, ``"a/b"``), the latencies of the messages
             used [s] (realtime only).
         lost: per sender and kind, sequence numbers between the first and the
             newest received that never arrived (realtime only).
@@ -108,8 +119,7 @@ def check_distributable(scenario: Any) -> None:
     """Refuse a scenario that cannot run as separate processes.
 
     Raises:
-        ConfigurationError: naming ``control_rate`` (a continuous run) or
-            ``graph.wheeled_law`` (wheeled members under the one-hop law).
+        ConfigurationError: naming ``control_rate`` (a continuous run).
     """
     if scenario.options.control_rate is None:
         raise ConfigurationError(
@@ -118,16 +128,16 @@ def check_distributable(scenario: Any) -> None:
             "but this scenario is continuous (control_rate: null)",
             "set control_rate, e.g. control_rate: 100",
         )
-    one_hop = [a.name for a in scenario.agents if getattr(a.controller, "one_hop", False)]
-    if one_hop:
-        raise ConfigurationError(
-            "graph.wheeled_law",
-            f"wheeled members {one_hop} use the one-hop team law, whose steering vector b "
-            "depends on the neighbours' z of the same sample: it needs a second exchange per "
-            "sample, which nhpbc launch does not make yet",
-            "set graph.wheeled_law: neighbours_frozen to launch this team (the earlier law, "
-            "not passive: docs/theory.md §9.6)",
-        )
+
+
+def sends_steering(team: Team, i: int) -> bool:
+    """Agent ``i`` sends a steering vector b each sample (wheeled, one-hop law)."""
+    controller = team.agents[i].controller
+    return (
+        i in team.cooperative
+        and bool(getattr(controller, "one_hop", False))
+        and hasattr(controller, "compute_team_steering")
+    )
 
 
 def network_timeout(scenario: Any) -> float:
@@ -156,10 +166,17 @@ class _Neighbours:
         z_from -= local_set
         pose_from = set(range(len(agents))) - local_set if team.avoidance is not None else set()
         self.z_from, self.pose_from = sorted(z_from), sorted(pose_from)
+        # Every team law adds its neighbours' pull Σ W_ij b_j: b of each remote sender.
+        self.b_from = [j for j in self.z_from if sends_steering(team, j)]
         self.names = [agent.name for agent in agents]
-        self.keys = [(j, "z") for j in self.z_from] + [(j, "pose") for j in self.pose_from]
+        self.keys = (
+            [(j, "z") for j in self.z_from]
+            + [(j, "b") for j in self.b_from]
+            + [(j, "pose") for j in self.pose_from]
+        )
         self.inboxes = {
             "z": Inbox([self.names[j] for j in self.z_from], timeout),
+            "b": Inbox([self.names[j] for j in self.b_from], timeout),
             "pose": Inbox([self.names[j] for j in self.pose_from], timeout),
         }
         self.timeout = timeout
@@ -171,6 +188,7 @@ class _Neighbours:
         # Values held per sender: the initial ones until a message comes.
         self.z: dict[int, Array] = {}
         self.pose: dict[int, tuple[Array, Array]] = {}
+        self.b: dict[int, Array] = {j: np.zeros(team.dim) for j in self.b_from}
         for j in self.z_from:
             agent = agents[j]
             self.z[j] = np.asarray(agent.controller.compute_cooperative_variable(agent.q0))  # type: ignore[attr-defined]
@@ -181,7 +199,7 @@ class _Neighbours:
         self.pending: dict[tuple[int, str], dict[int, Message]] = {key: {} for key in self.keys}
         self.index = {name: j for j, name in enumerate(self.names)}
         self.start = time.monotonic()
-        self.alive_at: dict[int, float | None] = {j: None for j, _ in self.keys}
+        self.heard: dict[tuple[int, str], float | None] = {key: None for key in self.keys}
         self.dropped: dict[int, float] = {}
         self.latency: dict[str, list[float]] = {f"{self.names[j]}/{k}": [] for j, k in self.keys}
         self.newest_sequence: dict[str, int] = {}
@@ -201,9 +219,9 @@ class _Neighbours:
         except ValueError:
             return  # not an nhpbc message: ignored, like any stale one
         now = self.now()
-        self.alive_at[j] = now
-        self.inboxes[item.kind].offer(message, now)
         key = (j, item.kind)
+        if self.inboxes[item.kind].offer(message, now) or lockstep:
+            self.heard[key] = now  # lockstep: a resent sample shows the sender is alive
         if lockstep:
             self.pending[key][message.sequence] = message
             return
@@ -216,50 +234,56 @@ class _Neighbours:
 
     def _hold(self, j: int, kind: str, message: Message) -> None:
         if kind == "z":
-            self.z[j] = message.values[: self.dim]  # values after z are for other terms
+            self.z[j] = message.values[: self.dim]  # values after z: ignored
+        elif kind == "b":
+            self.b[j] = message.values[: self.dim]
         else:
             n = self.sizes[j]
             self.pose[j] = (message.values[:n], message.values[n : 2 * n])
 
-    def silent(self, lockstep: bool) -> list[int]:
-        """Senders that are silent now and not yet dropped."""
+    def silent(self) -> list[int]:
+        """Senders that are silent now and not yet dropped (module docstring).
+
+        One quiet key is enough: a neighbour that stops sending b is dropped
+        as one that stops sending z.
+        """
         now = self.now()
+        grace = max(STARTUP_GRACE, self.timeout)
         found = []
         for j in sorted({j for j, _ in self.keys} - set(self.dropped)):
             if self.finished(j):
                 continue
-            heard = self.alive_at[j]
-            if heard is None:
-                if now > max(STARTUP_GRACE, self.timeout):
+            for key in [key for key in self.keys if key[0] == j]:
+                heard = self.heard[key]
+                if (now > grace) if heard is None else (now - heard > self.timeout):
                     found.append(j)
-            elif lockstep:
-                if now - heard > self.timeout:
-                    found.append(j)
-            else:
-                name = self.names[j]
-                kinds = [k for jj, k in self.keys if jj == j]
-                if all(name in self.inboxes[k].silent(now) for k in kinds):
-                    found.append(j)
+                    break
         return found
 
     def finished(self, j: int) -> bool:
-        """Sender ``j`` has sent its last sample (its process may be gone: not a failure)."""
+        """Sender ``j`` has sent its last sample on every key read here (not a failure)."""
         name = self.names[j]
-        return any(
-            inbox.newest.get(name) is not None and inbox.newest[name].sequence >= self.last  # type: ignore[union-attr]
-            for inbox in self.inboxes.values()
+        return all(
+            self.inboxes[kind].newest.get(name) is not None
+            and self.inboxes[kind].newest[name].sequence >= self.last  # type: ignore[union-attr]
+            for jj, kind in self.keys
+            if jj == j
         )
 
-    def waiting_for(self, step: int) -> list[tuple[int, str]]:
+    def waiting_for(self, step: int, kinds: tuple[str, ...]) -> list[tuple[int, str]]:
         return [
-            key for key in self.keys if key[0] not in self.dropped and step not in self.pending[key]
+            key
+            for key in self.keys
+            if key[1] in kinds and key[0] not in self.dropped and step not in self.pending[key]
         ]
 
-    def consume(self, step: int) -> None:
-        """Hold sample ``step`` of every sender (lockstep) and forget older ones."""
+    def consume(self, step: int, kinds: tuple[str, ...]) -> None:
+        """Hold sample ``step`` of every sender's ``kinds`` (lockstep); forget older ones."""
         for key, buffer in self.pending.items():
+            if key[1] not in kinds:
+                continue
             message = buffer.pop(step, None)
-            if message is not None:
+            if message is not None and key[0] not in self.dropped:
                 self._hold(key[0], key[1], message)
             for old in [s for s in buffer if s < step]:
                 del buffer[old]
@@ -287,6 +311,8 @@ def _await_readers(team: Team, local: list[int], link: ZenohLink) -> None:
             team.agents[j].name for j in local_set
         }:
             keys.append((agent.name, "z"))
+            if sends_steering(team, i):
+                keys.append((agent.name, "b"))
         if team.avoidance is not None and len(local_set) < len(team.agents):
             keys.append((agent.name, "pose"))
     deadline = time.monotonic() + MATCH_WAIT
@@ -394,17 +420,26 @@ def run_agents(
     else:
         t0 = time.monotonic() + (start - time.time())
     agent_names = [agent.name for agent in team.agents]
+    # The one-hop law's second exchange: who sends b, and whether anybody does.
+    steering = team.sends_steering
+    senders = [i for i in local if sends_steering(team, i)]
+    first_phase, second_phase = ("z", "pose"), ("b",)
 
-    def publish(step: int, t: float, z: Array | None) -> None:
+    def publish(step: int, t: float, z: Array | None, b: Array | None = None) -> None:
         stamp = t if lockstep else time.time()
         for i in local:
             g, j = where[i]
             kinds = []
-            if z is not None and i in team.cooperative:
-                kinds.append(("z", z[i]))
-            if team.avoidance is not None:
-                qdot, _ = groups[g].velocities(states[g])
-                kinds.append(("pose", np.concatenate([groups[g].positions(states[g])[j], qdot[j]])))
+            if b is not None:
+                if i in senders:
+                    kinds.append(("b", b[i]))
+            else:
+                if z is not None and i in team.cooperative:
+                    kinds.append(("z", z[i]))
+                if team.avoidance is not None:
+                    qdot, _ = groups[g].velocities(states[g])
+                    position = groups[g].positions(states[g])[j]
+                    kinds.append(("pose", np.concatenate([position, qdot[j]])))
             for kind, values in kinds:
                 payload = encode(Message(agent_names[i], step, stamp, values))
                 link.publish(agent_names[i], kind, payload)
@@ -419,7 +454,7 @@ def run_agents(
                 link.publish(name, kind, payload)
 
     def drop_silent(t: float) -> None:
-        for j in neighbours.silent(lockstep):
+        for j in neighbours.silent():
             neighbours.dropped[j] = t
             dropped[agent_names[j]] = {
                 "failed_at": t,
@@ -428,19 +463,24 @@ def run_agents(
             if j in neighbours.pose:  # a robot that fell silent stays where it was, at rest
                 q, qdot = neighbours.pose[j]
                 neighbours.pose[j] = (q, np.zeros_like(qdot))
+            if j in neighbours.b:  # its pull leaves the laws as its edges do
+                neighbours.b[j] = np.zeros_like(neighbours.b[j])
             substitutions.update(_drop_edges(groups, j, agent_names))
 
-    def gather(step: int, t: float) -> None:
+    def drain() -> None:
+        while True:
+            try:
+                neighbours.take(link.received.get_nowait(), lockstep)
+            except queue.Empty:
+                break
+
+    def gather(step: int, t: float, kinds: tuple[str, ...]) -> None:
         if not lockstep:
-            while True:
-                try:
-                    neighbours.take(link.received.get_nowait(), lockstep)
-                except queue.Empty:
-                    break
+            drain()
             drop_silent(t)
             return
         checked = resent = time.monotonic()
-        while neighbours.waiting_for(step):
+        while neighbours.waiting_for(step, kinds):
             try:
                 neighbours.take(link.received.get(timeout=RESEND / 2), lockstep)
             except queue.Empty:
@@ -450,9 +490,12 @@ def run_agents(
                 resend()
                 resent = now
             if now - checked > RESEND:
+                # Judge silence on everything that has arrived: after a stall
+                # of this process, its queue holds the neighbours' resends.
+                drain()
                 drop_silent(t)
                 checked = now
-        neighbours.consume(step)
+        neighbours.consume(step, kinds)
 
     for step in range(steps + 1):
         t = step * period
@@ -468,7 +511,7 @@ def run_agents(
             break
         z = team.cooperative_array(groups, states)
         publish(step, t, z)
-        gather(step, t)
+        gather(step, t, first_phase)
         if z is not None:
             for j, value in neighbours.z.items():
                 z[j] = value
@@ -486,8 +529,21 @@ def run_agents(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
+        b: Array | None = None
+        if steering:
+            # Second exchange: the hosted members' b from the team's z as held
+            # here (after the guards, as in the sampled loop), then the neighbours'.
+            b = np.zeros((len(agent_names), team.dim))
+            for g, (group, state) in enumerate(zip(groups, states, strict=True)):
+                rows = group.steering(state, modes[g], views[g])
+                if rows is not None:
+                    b[group.members] = rows
+            publish(step, t, z, b)
+            gather(step, t, second_phase)
+            for j, value in neighbours.b.items():
+                b[j] = value
         applied = [
-            group.applied_inputs(state, modes[g], views[g], t)
+            group.applied_inputs(state, modes[g], views[g], t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
         taus = [a.tau for a in applied]

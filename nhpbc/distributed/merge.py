@@ -103,7 +103,8 @@ def _milliseconds(values: list[float]) -> dict[str, float]:
 def network_statistics(parts: list[Part]) -> dict[str, Any]:
     """Summary entry ``network``: per edge ``sender->receiver`` and per agent.
 
-    An edge is a hosted agent's law reading a neighbour's z (``/z``) or its
+    An edge is a hosted agent's law reading a neighbour's z (``/z``), its
+    steering vector (``/b``, wheeled members under the one-hop law) or its
     pose (``/pose``, with avoidance). Latency is arrival minus send time on
     the wall clock (one clock on one machine; several machines need
     synchronised clocks).
@@ -118,7 +119,7 @@ def network_statistics(parts: list[Part]) -> dict[str, Any]:
             sender, kind = key.rsplit("/", 1)
             readers = (
                 [n for n, heard in part.listened.items() if sender in heard]
-                if kind == "z"
+                if kind in ("z", "b")
                 else part.names
             )
             for reader in readers:

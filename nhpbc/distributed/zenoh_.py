@@ -9,8 +9,11 @@ that router instead, for agents on several machines.
 
 Key expressions (``<scenario>`` and ``<agent>`` as in the scenario file):
 
-- ``nhpbc/<scenario>/<agent>/z``: the agent's cooperative variable z_i,
-  then whatever further values the team law sends, at every control sample;
+- ``nhpbc/<scenario>/<agent>/z``: the agent's cooperative variable z_i
+  (ℓ values) at every control sample;
+- ``nhpbc/<scenario>/<agent>/b``: its steering vector b_i (ℓ values), at
+  every control sample after the z exchange of that sample, when the agent
+  is a wheeled member under the one-hop law (docs/theory.md §9.6);
 - ``nhpbc/<scenario>/<agent>/pose``: q_i then q̇_i, at every control sample,
   when the scenario has ``avoidance:`` (the neighbours sense the agent).
 
@@ -30,8 +33,9 @@ from typing import Any, NamedTuple
 
 from ..exceptions import NhpbcError
 
-KINDS = ("z", "pose")
-"""What an agent publishes: its cooperative variable and, with avoidance, its pose."""
+KINDS = ("z", "b", "pose")
+"""What an agent publishes: its cooperative variable, its steering vector (one-hop
+wheeled members) and, with avoidance, its pose."""
 
 
 def key_expression(scenario: str, agent: str, kind: str) -> str:
