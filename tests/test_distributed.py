@@ -183,7 +183,7 @@ def router():
         ("ddr_formation", "2", True, None),
         ("ddr_formation", None, False, None),
         ("paper_heterogeneous", "2", False, None),
-        ("paper_heterogeneous", None, False, "neighbours_frozen"),
+        ("paper_heterogeneous", "2", False, "neighbours_frozen"),
     ],
 )
 def test_lockstep_equals_the_sampled_run(

@@ -23,9 +23,10 @@ Two ways to pace it:
   agents' sample k and waits until it holds sample k of every neighbour it
   listens to. The result equals ``nhpbc run`` of the scenario to round-off.
   A process can be at most one sample ahead of a neighbour, so messages are
-  kept by sequence number; while waiting it sends its last two samples again
-  every :data:`RESEND` seconds (a subscriber that joined late gets them, and
-  a neighbour that is waiting on a third shows it is alive).
+  kept by sequence number; a heartbeat thread sends its last two samples
+  again every :data:`RESEND` seconds (a subscriber that joined late gets
+  them, and a process that is waiting on a third, or still computing, shows
+  it is alive).
 - ``realtime``: sample k starts at ``start + k / control_rate`` on the wall
   clock; each law uses the newest message from each neighbour that has
   arrived (:class:`~nhpbc.network.inbox.Inbox`), its initial value before the
@@ -46,6 +47,7 @@ sample at which it was dropped (``failed_at``).
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -413,6 +415,8 @@ def run_agents(
     substitutions: dict[int, tuple[int, int, Array]] = {}
     dropped: dict[str, dict[str, float]] = {}
     sent: dict[tuple[str, str], list[bytes]] = {}
+    sending = threading.Lock()  # the loop's publications and the heartbeat's resends
+    stopped = threading.Event()
     misses = 0
     wall_start = time.perf_counter()
     if lockstep or start is None:
@@ -442,16 +446,28 @@ def run_agents(
                     kinds.append(("pose", np.concatenate([position, qdot[j]])))
             for kind, values in kinds:
                 payload = encode(Message(agent_names[i], step, stamp, values))
-                link.publish(agent_names[i], kind, payload)
-                if lockstep:
-                    history = sent.setdefault((agent_names[i], kind), [])
-                    history.append(payload)
-                    del history[:-2]
+                with sending:
+                    link.publish(agent_names[i], kind, payload)
+                    if lockstep:
+                        history = sent.setdefault((agent_names[i], kind), [])
+                        history.append(payload)
+                        del history[:-2]
 
     def resend() -> None:
-        for (name, kind), history in sent.items():
-            for payload in history:
-                link.publish(name, kind, payload)
+        with sending:
+            for (name, kind), history in sent.items():
+                for payload in history:
+                    link.publish(name, kind, payload)
+
+    def heartbeat() -> None:
+        # Lockstep: the last two samples again every RESEND seconds, while
+        # this process waits and while it computes (a first sample can take
+        # longer than network.timeout on a loaded machine: 1.4 s of silence measured).
+        while not stopped.wait(RESEND):
+            try:
+                resend()
+            except Exception:  # noqa: BLE001 - the session closed under it: the run is over
+                return
 
     def drop_silent(t: float) -> None:
         for j in neighbours.silent():
@@ -479,16 +495,13 @@ def run_agents(
             drain()
             drop_silent(t)
             return
-        checked = resent = time.monotonic()
+        checked = time.monotonic()
         while neighbours.waiting_for(step, kinds):
             try:
                 neighbours.take(link.received.get(timeout=RESEND / 2), lockstep)
             except queue.Empty:
                 pass
             now = time.monotonic()
-            if now - resent > RESEND:
-                resend()
-                resent = now
             if now - checked > RESEND:
                 # Judge silence on everything that has arrived: after a stall
                 # of this process, its queue holds the neighbours' resends.
@@ -497,6 +510,8 @@ def run_agents(
                 checked = now
         neighbours.consume(step, kinds)
 
+    if lockstep:
+        threading.Thread(target=heartbeat, name="nhpbc-heartbeat", daemon=True).start()
     for step in range(steps + 1):
         t = step * period
         if not lockstep:
@@ -560,6 +575,7 @@ def run_agents(
         # The last sample may still be awaited by a neighbour that joined late.
         resend()
         time.sleep(RESEND)
+        stopped.set()
     result = recorder.result(events)
     result.wall_time = time.perf_counter() - wall_start
     result.failure = failure
