@@ -390,3 +390,39 @@ def test_bad_input_names_the_field(tmp_path, capsys):
     assert main(["launch", str(bad), "-o", str(tmp_path / "e")]) == 2
     assert "network.timeout" in capsys.readouterr().err
     assert not any(p.exists() for p in (tmp_path / x for x in "abcdef"))
+
+
+def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
+    """One quiet key is enough: z still coming, b not, is dropped as z not coming is."""
+    from nhpbc.distributed.agent_loop import _Neighbours
+    from nhpbc.distributed.zenoh_ import Received
+    from nhpbc.io.scenario import load_scenario
+    from nhpbc.network.inbox import Message, encode
+    from nhpbc.simulation.team import Team
+
+    scenario = load_scenario(scenario_copy(tmp_path, "ddr_formation", 0.4))
+    team = Team(scenario.agents, scenario.options, scenario.avoidance, None)
+
+    class Link:  # what _Neighbours asks of a ZenohLink
+        def subscribe(self, agent: str, kind: str) -> None:
+            pass
+
+    neighbours = _Neighbours(team, [team.index["c"]], Link(), 0.2, 40)
+    spokes = ["a1", "a2", "a3", "a4"]
+    assert sorted(neighbours.keys) == sorted(
+        (team.index[a], kind) for a in spokes for kind in ("z", "b")
+    )
+
+    def send(sequence: int, kinds: dict[str, list[str]]) -> None:
+        for kind, agents in kinds.items():
+            for agent in agents:
+                payload = encode(Message(agent, sequence, 0.0, np.zeros(2)))
+                neighbours.take(Received(agent, kind, payload, time.time()), True)
+
+    send(0, {"z": spokes, "b": spokes})
+    assert neighbours.silent() == []
+    time.sleep(0.3)
+    send(1, {"z": spokes, "b": spokes[1:]})  # a1 keeps sending z, but no b
+    assert neighbours.silent() == [team.index["a1"]]
+    send(40, {"z": ["a2"], "b": ["a2"]})  # the last sample on every key: finished
+    assert not neighbours.finished(team.index["a1"]) and neighbours.finished(team.index["a2"])
