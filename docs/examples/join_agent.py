@@ -14,6 +14,10 @@ and nothing of nhpbc. Start the team without F, then this program:
 In lockstep every agent waits, at control sample k, for its neighbours'
 sample k; so does this one. A ROS 2 node behind a zenoh bridge, or a
 program in any language, does the same with the same bytes.
+
+The team has no wheeled members, so nobody sends a steering vector b and
+one exchange per sample is all; a program playing a wheeled member of a
+one-hop team also publishes b (docs/distributed.md, "Two modes").
 """
 
 from __future__ import annotations
