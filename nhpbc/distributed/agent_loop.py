@@ -550,9 +550,9 @@ def run_agents(
             # here (after the guards, as in the sampled loop), then the neighbours'.
             b = np.zeros((len(agent_names), team.dim))
             for g, (group, state) in enumerate(zip(groups, states, strict=True)):
-                own = group.steering(state, modes[g], views[g])
-                if own is not None:
-                    b[group.members] = own
+                steered = group.steering(state, modes[g], views[g])
+                if steered is not None:
+                    b[group.members] = steered
             publish(step, t, z, b)
             gather(step, t, second_phase)
             for j, value in neighbours.b.items():
