@@ -25,8 +25,13 @@ ROOT = Path(__file__).resolve().parents[1]
 CLIENT = ROOT / "docs" / "examples" / "join_agent.py"
 
 
-def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> Path:
-    """A shipped scenario, sampled at 100 Hz, shortened, with absolute URDF paths."""
+def scenario_copy(
+    folder: Path, name: str, duration: float, extra: str = "", wheeled_law: str | None = None
+) -> Path:
+    """A shipped scenario, sampled at 100 Hz, shortened, with absolute URDF paths.
+
+    ``wheeled_law`` sets ``graph.wheeled_law`` (default: the scenario's, one_hop).
+    """
     text = (ROOT / "scenarios" / f"{name}.yaml").read_text(encoding="utf-8")
     text = re.sub(
         r"^duration: .*$",
@@ -36,10 +41,9 @@ def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> 
         flags=re.MULTILINE,
     )
     text = text.replace("../urdf/", f"{ROOT}/urdf/")
-    if re.search(r"^graph:", text, flags=re.MULTILINE):
-        # nhpbc launch does not make the one-hop law's second exchange (yet).
-        frozen = "graph:\n  wheeled_law: neighbours_frozen\n"
-        text = re.sub(r"^graph:\n", frozen, text, count=1, flags=re.MULTILINE)
+    if wheeled_law is not None:
+        law = f"graph:\n  wheeled_law: {wheeled_law}\n"
+        text = re.sub(r"^graph:\n", law, text, count=1, flags=re.MULTILINE)
     path = folder / f"{name}.yaml"
     path.write_text(text, encoding="utf-8")
     return path
@@ -172,18 +176,23 @@ def router():
 
 
 @pytest.mark.parametrize(
-    ("name", "workers", "through_router"),
+    ("name", "workers", "through_router", "wheeled_law"),
     [
-        ("valk2018_pendulums", None, False),
-        ("ddr_formation", "2", True),
-        ("paper_heterogeneous", "2", False),
+        ("valk2018_pendulums", None, False, None),
+        # The one-hop law (the default): b makes a second exchange per sample.
+        ("ddr_formation", "2", True, None),
+        ("ddr_formation", None, False, None),
+        ("paper_heterogeneous", "2", False, None),
+        ("paper_heterogeneous", "2", False, "neighbours_frozen"),
     ],
 )
-def test_lockstep_equals_the_sampled_run(tmp_path, valk, request, name, workers, through_router):
+def test_lockstep_equals_the_sampled_run(
+    tmp_path, valk, request, name, workers, through_router, wheeled_law
+):
     if name == "valk2018_pendulums":
         path, single = valk
     else:
-        path = scenario_copy(tmp_path, name, 0.4)
+        path = scenario_copy(tmp_path, name, 0.4, wheeled_law=wheeled_law)
         single = tmp_path / "run"
         main(["run", str(path), "-o", str(single), "--quiet", "--no-figures", "--no-scene"])
     out = tmp_path / "launch"
@@ -198,7 +207,9 @@ def test_lockstep_equals_the_sampled_run(tmp_path, valk, request, name, workers,
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert code == reference["exit_code"]
     assert summary["distributed"]["mode"] == "lockstep"
-    assert summary["distributed"]["processes"] == (int(workers) if workers else 3)
+    assert summary["distributed"]["processes"] == (
+        int(workers) if workers else len(reference["agents"])
+    )
     assert summary["distributed"]["dropped"] == []
     transport = f"zenoh client of {endpoint}" if endpoint else "zenoh peers"
     assert summary["distributed"]["transport"] == transport
@@ -379,3 +390,39 @@ def test_bad_input_names_the_field(tmp_path, capsys):
     assert main(["launch", str(bad), "-o", str(tmp_path / "e")]) == 2
     assert "network.timeout" in capsys.readouterr().err
     assert not any(p.exists() for p in (tmp_path / x for x in "abcdef"))
+
+
+def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
+    """One quiet key is enough: z still coming, b not, is dropped as z not coming is."""
+    from nhpbc.distributed.agent_loop import _Neighbours
+    from nhpbc.distributed.zenoh_ import Received
+    from nhpbc.io.scenario import load_scenario
+    from nhpbc.network.inbox import Message, encode
+    from nhpbc.simulation.team import Team
+
+    scenario = load_scenario(scenario_copy(tmp_path, "ddr_formation", 0.4))
+    team = Team(scenario.agents, scenario.options, scenario.avoidance, None)
+
+    class Link:  # what _Neighbours asks of a ZenohLink
+        def subscribe(self, agent: str, kind: str) -> None:
+            pass
+
+    neighbours = _Neighbours(team, [team.index["c"]], Link(), 0.2, 40)
+    spokes = ["a1", "a2", "a3", "a4"]
+    assert sorted(neighbours.keys) == sorted(
+        (team.index[a], kind) for a in spokes for kind in ("z", "b")
+    )
+
+    def send(sequence: int, kinds: dict[str, list[str]]) -> None:
+        for kind, agents in kinds.items():
+            for agent in agents:
+                payload = encode(Message(agent, sequence, 0.0, np.zeros(2)))
+                neighbours.take(Received(agent, kind, payload, time.time()), True)
+
+    send(0, {"z": spokes, "b": spokes})
+    assert neighbours.silent() == []
+    time.sleep(0.3)
+    send(1, {"z": spokes, "b": spokes[1:]})  # a1 keeps sending z, but no b
+    assert neighbours.silent() == [team.index["a1"]]
+    send(40, {"z": ["a2"], "b": ["a2"]})  # the last sample on every key: finished
+    assert not neighbours.finished(team.index["a1"]) and neighbours.finished(team.index["a2"])
