@@ -42,6 +42,7 @@ from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotent
 from .broadphase import candidate_pairs
 from .distance import DistanceBackend
 from .geometry import AgentGeometry, PlanarBodyGeometry
+from .planar_distance import PlanarPieces, piece_distances
 
 Array = npt.NDArray[np.float64]
 
@@ -200,6 +201,7 @@ class Avoidance:
         exclude: Iterable[tuple[str, str]] = (),
         repulsions: Sequence[RepulsionPotential | None] | None = None,
         report_distance: float | None = None,
+        batched_narrow_phase: bool = True,
     ) -> None:
         """Build the sensing layer.
 
@@ -215,6 +217,11 @@ class Avoidance:
             report_distance: how much farther than the influence distance the
                 logs measure distances [m]; default the largest influence
                 distance, or 0 for teams of more than :data:`LARGE_TEAM` agents.
+            batched_narrow_phase: wheeled bases' piece pairs get closed-form
+                distances, all pairs at once
+                (:mod:`nhpbc.collision.planar_distance`), and the backend only
+                the pairs those cannot resolve; False: the backend for every
+                piece pair, one by one.
         """
         if not (len(names) == len(geometries) == len(fields)):
             raise ValueError("names, geometries and fields must have the same length")
@@ -237,6 +244,7 @@ class Avoidance:
                 float(np.max(self._base_influence)) if len(self.names) <= LARGE_TEAM else 0.0
             )
         self.report_distance = float(report_distance)
+        self.batched_narrow_phase = bool(batched_narrow_phase)
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
         self._width = max(g.n for g in self.geometries)
@@ -300,6 +308,7 @@ class Avoidance:
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         cutoffs = np.maximum(influence[pairs[:, 0]], influence[pairs[:, 1]])
         gaps: dict[int, Array] = {}
+        found: dict[int, Contact] = {}
         skip = np.zeros(len(pairs), dtype=bool)
         if pool is not None:
             rows_a, rows_b = pool.row[pairs[:, 0]], pool.row[pairs[:, 1]]
@@ -314,10 +323,23 @@ class Avoidance:
                 )
                 near = np.any(piece_gaps <= cutoffs[both, None, None], axis=(1, 2))
                 skip[both[~near]] = True
-                for m in np.flatnonzero(near):
-                    gaps[int(both[m])] = piece_gaps[m]
+                if self.batched_narrow_phase:
+                    # Every pooled pair is settled here, in one vectorised pass.
+                    skip[both] = True
+                    found = self._pooled_contacts(
+                        pairs, cutoffs, both[near], piece_gaps[near], qdots
+                    )
+                else:
+                    for m in np.flatnonzero(near):
+                        gaps[int(both[m])] = piece_gaps[m]
+        if not np.any(~skip):
+            self.contacts = list(found.values())
+            return self.contacts
         contacts = []
-        for m in np.flatnonzero(~skip):
+        for m in sorted(set(np.flatnonzero(~skip).tolist()) | set(found)):
+            if m in found:
+                contacts.append(found[m])
+                continue
             a, b = int(pairs[m, 0]), int(pairs[m, 1])
             if (a, b) in self.excluded:
                 continue
@@ -335,6 +357,127 @@ class Avoidance:
                 contacts.append(contact)
         self.contacts = contacts
         return contacts
+
+    def _pooled_contacts(
+        self,
+        pairs: npt.NDArray[np.int64],
+        cutoffs: Array,
+        index: npt.NDArray[np.int64],
+        stacked: Array,
+        qdots: Sequence[Array] | None,
+    ) -> dict[int, Contact]:
+        """Contacts of the pooled base pairs ``pairs[index]`` (the batched narrow phase).
+
+        ``stacked`` [M, P, P] holds lower bounds of their piece pairs' distances.
+
+        Every piece pair within reach gets its closed-form distance
+        (:mod:`nhpbc.collision.planar_distance`) in one vectorised pass; the
+        piece pairs it cannot resolve go to the distance backend, one by one,
+        only while their lower bound can still beat the base pair's best.
+        Returns the contacts by index into ``pairs``; a pooled pair missing
+        from the result has no contact within reach.
+        """
+        pool = self._pool
+        assert pool is not None
+        if self.excluded:
+            keep = np.array(
+                [tuple(pairs[m].tolist()) not in self.excluded for m in index.tolist()],
+                dtype=bool,
+            )
+            index, stacked = index[keep], stacked[keep]
+        if index.size == 0:
+            return {}
+        limit = cutoffs[index]
+        m, k, l = np.nonzero(stacked <= limit[:, None, None])
+        rows_a, rows_b = pool.row[pairs[index, 0]], pool.row[pairs[index, 1]]
+        centers, axes = pool.pieces.place(pool.q)
+        result = piece_distances(pool.pieces, centers, axes, rows_a[m], k, rows_b[m], l)
+        self.pair_evaluations += int(m.size)
+        count = len(index)
+        best = np.full(count, np.inf)
+        np.minimum.at(best, m[result.resolved], result.distance[result.resolved])
+        # Exact distances of unresolved piece pairs that can still beat the best.
+        rho = np.where(result.resolved, result.distance, np.inf)
+        point_a, point_b = result.point_a, result.point_b
+        bounds = stacked[m, k, l]
+        for j in np.flatnonzero(~result.resolved & (bounds <= np.minimum(best[m], limit[m]))):
+            mj = int(m[j])
+            if bounds[j] > best[mj]:
+                continue
+            ra, rb = int(rows_a[mj]), int(rows_b[mj])
+            a, b = int(pairs[index[mj], 0]), int(pairs[index[mj], 1])
+            pieces_a, pieces_b = self.geometries[a].pieces, self.geometries[b].pieces
+            exact = self.backend.distance(
+                pieces_a[int(k[j])].handle,
+                pool.pose(ra, int(k[j])),
+                pieces_b[int(l[j])].handle,
+                pool.pose(rb, int(l[j])),
+            )
+            self.pair_evaluations += 1
+            rho[j] = float(exact.distance)
+            point_a[j], point_b[j] = exact.point_a, exact.point_b
+            best[mj] = min(best[mj], rho[j])
+        # The closest piece pair of every base pair (the first of equals).
+        order = np.lexsort((np.arange(m.size), rho, m))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = m[order][1:] != m[order][:-1]
+        chosen = order[first]
+        within = rho[chosen] <= limit[m[chosen]]
+        chosen = chosen[within]
+        if chosen.size == 0:
+            return {}
+        pm = index[m[chosen]]
+        a, b = pairs[pm, 0], pairs[pm, 1]
+        pa, pb = point_a[chosen], point_b[chosen]
+        offset = pb - pa
+        gap = np.linalg.norm(offset, axis=1)
+        distance = rho[chosen]
+        normal = np.zeros_like(offset)
+        separated = (distance > 0.0) & (gap > 1e-12)
+        normal[separated] = offset[separated] / gap[separated, None]
+        # Touching or overlapping (from the backend): its normal, recomputed one by one.
+        for j in np.flatnonzero(~separated).tolist():
+            c = chosen[j]
+            ra, rb = int(rows_a[m[c]]), int(rows_b[m[c]])
+            exact = self.backend.distance(
+                self.geometries[int(a[j])].pieces[int(k[c])].handle,
+                pool.pose(ra, int(k[c])),
+                self.geometries[int(b[j])].pieces[int(l[c])].handle,
+                pool.pose(rb, int(l[c])),
+            )
+            normal[j] = np.asarray(exact.normal, dtype=float)
+        base_a, base_b = pool.q[pool.row[a]], pool.q[pool.row[b]]
+        # ∂ρ/∂q = ∓ nᵀ J(p), J(p) = [e_x, e_y, ẑ × (p - base)] (PlanarBodyGeometry).
+        gradient_a = np.empty((chosen.size, 3))
+        gradient_b = np.empty((chosen.size, 3))
+        gradient_a[:, :2] = -normal[:, :2]
+        gradient_b[:, :2] = normal[:, :2]
+        gradient_a[:, 2] = -(
+            -normal[:, 0] * (pa[:, 1] - base_a[:, 1]) + normal[:, 1] * (pa[:, 0] - base_a[:, 0])
+        )
+        gradient_b[:, 2] = -normal[:, 0] * (pb[:, 1] - base_b[:, 1]) + normal[:, 1] * (
+            pb[:, 0] - base_b[:, 0]
+        )
+        approach = np.zeros(chosen.size)
+        if qdots is not None and pool.qdot is not None:
+            qd_a, qd_b = pool.qdot[pool.row[a]], pool.qdot[pool.row[b]]
+            approach = -(np.sum(gradient_a * qd_a, 1) + np.sum(gradient_b * qd_b, 1))
+        return {
+            int(pm[j]): Contact(
+                int(a[j]),
+                int(b[j]),
+                float(distance[j]),
+                pa[j],
+                pb[j],
+                normal[j],
+                int(k[chosen[j]]),
+                int(l[chosen[j]]),
+                float(approach[j]),
+                gradient_a[j],
+                gradient_b[j],
+            )
+            for j in range(chosen.size)
+        }
 
     def _bounding_spheres(self) -> tuple[Array, Array]:
         """Every agent's bounding sphere (after the geometries are placed)."""
@@ -638,6 +781,7 @@ class _PlanarPool:
         for j, g in enumerate(planar):
             self.local_rotation[j, : len(g.pieces)] = g.local_rotations  # type: ignore[attr-defined]
         self._poses: dict[tuple[int, int], pin.SE3] = {}
+        self.pieces = PlanarPieces(planar)
         # Each piece's box in the base frame (centre, half extents), for the
         # separating-axis bound of :meth:`gaps`; padded pieces are empty.
         self.box_center = np.zeros((len(planar), width, 3))
