@@ -42,7 +42,7 @@ from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotent
 from .broadphase import candidate_pairs
 from .distance import DistanceBackend
 from .geometry import AgentGeometry, PlanarBodyGeometry
-from .planar_distance import PlanarPieces, piece_distances
+from .planar_distance import PieceDistances, PlanarPieces, piece_distances
 
 Array = npt.NDArray[np.float64]
 
@@ -388,21 +388,40 @@ class Avoidance:
         if index.size == 0:
             return {}
         limit = cutoffs[index]
-        m, k, l = np.nonzero(stacked <= limit[:, None, None])
-        rows_a, rows_b = pool.row[pairs[index, 0]], pool.row[pairs[index, 1]]
-        centers, axes = pool.pieces.place(pool.q)
-        result = piece_distances(pool.pieces, centers, axes, rows_a[m], k, rows_b[m], l)
-        self.pair_evaluations += int(m.size)
         count = len(index)
-        best = np.full(count, np.inf)
+        rows_a, rows_b = pool.row[pairs[index, 0]], pool.row[pairs[index, 1]]
+        centers, axes = pool.centers, pool.pieces.place_axes(pool._c, pool._s)
+        # Two passes: the piece pair of least bound of every base pair first;
+        # then only the piece pairs whose bound is below the best found.
+        width = stacked.shape[1]
+        flat = stacked.reshape(count, -1)
+        first = np.argmin(flat, axis=1)
+        everyone = np.arange(count)
+        opening = piece_distances(
+            pool.pieces, centers, axes, rows_a, first // width, rows_b, first % width
+        )
+        best = np.where(opening.resolved, opening.distance, np.inf)
+        rest = flat <= np.minimum(best, limit)[:, None]
+        rest[everyone, first] = False
+        m, kl = np.nonzero(rest)
+        m = np.concatenate([everyone, m])
+        kl = np.concatenate([first, kl])
+        k, l = kl // width, kl % width
+        tail = piece_distances(
+            pool.pieces, centers, axes, rows_a[m[count:]], k[count:], rows_b[m[count:]], l[count:]
+        )
+        result = PieceDistances(
+            *(np.concatenate([x, y]) for x, y in zip(opening, tail, strict=True))
+        )
+        self.pair_evaluations += int(m.size)
         np.minimum.at(best, m[result.resolved], result.distance[result.resolved])
         # Exact distances of unresolved piece pairs that can still beat the best.
         rho = np.where(result.resolved, result.distance, np.inf)
         point_a, point_b = result.point_a, result.point_b
-        bounds = stacked[m, k, l]
-        for j in np.flatnonzero(~result.resolved & (bounds <= np.minimum(best[m], limit[m]))):
+        bounds = np.maximum(stacked[m, k, l], result.bound)
+        for j in np.flatnonzero(~result.resolved & (bounds < best[m]) & (bounds <= limit[m])):
             mj = int(m[j])
-            if bounds[j] > best[mj]:
+            if bounds[j] >= best[mj]:
                 continue
             ra, rb = int(rows_a[mj]), int(rows_b[mj])
             a, b = int(pairs[index[mj], 0]), int(pairs[index[mj], 1])
@@ -859,7 +878,8 @@ class _PlanarPool:
     def gaps(self, rows_a: npt.NDArray[np.int64], rows_b: npt.NDArray[np.int64]) -> Array:
         """Bounding-sphere gaps of every piece pair of the base pairs [M, P, P]."""
         ca, cb = self.centers[rows_a], self.centers[rows_b]
-        distance = np.linalg.norm(ca[:, :, None, :] - cb[:, None, :, :], axis=3)
+        delta = ca[:, :, None, :] - cb[:, None, :, :]
+        distance = np.sqrt(np.einsum("mkli,mkli->mkl", delta, delta))
         return distance - self.piece_radius[rows_a, :, None] - self.piece_radius[rows_b, None, :]
 
     def box_bounds(

@@ -65,12 +65,15 @@ class PieceDistances(NamedTuple):
         point_a: witness point on piece a, world [M, 3].
         point_b: witness point on piece b, world [M, 3].
         resolved: the closed form applies and the pieces are separated [M].
+        bound: a lower bound of ρ where unresolved [M] (the footprints' or the
+            heights' distance; -inf where nothing is known).
     """
 
     distance: Array
     point_a: Array
     point_b: Array
     resolved: npt.NDArray[np.bool_]
+    bound: Array
 
 
 class PlanarPieces:
@@ -133,16 +136,21 @@ class PlanarPieces:
 
     def place(self, q: Array) -> tuple[Array, Array]:
         """World centres [B, P, 3] and footprint axes e₁ [B, P, 2] at base poses q [B, 3]."""
-        c, s = np.cos(q[:, 2])[:, None], np.sin(q[:, 2])[:, None]
-        local, axis = self.center, self.axis
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        local = self.center
         centers = np.empty_like(local)
-        centers[..., 0] = q[:, None, 0] + c * local[..., 0] - s * local[..., 1]
-        centers[..., 1] = q[:, None, 1] + s * local[..., 0] + c * local[..., 1]
+        centers[..., 0] = q[:, None, 0] + c[:, None] * local[..., 0] - s[:, None] * local[..., 1]
+        centers[..., 1] = q[:, None, 1] + s[:, None] * local[..., 0] + c[:, None] * local[..., 1]
         centers[..., 2] = local[..., 2]
+        return centers, self.place_axes(c, s)
+
+    def place_axes(self, c: Array, s: Array) -> Array:
+        """World footprint axes e₁ [B, P, 2] for base headings with cos ``c``, sin ``s`` [B]."""
+        axis = self.axis
         axes = np.empty_like(axis)
-        axes[..., 0] = c * axis[..., 0] - s * axis[..., 1]
-        axes[..., 1] = s * axis[..., 0] + c * axis[..., 1]
-        return centers, axes
+        axes[..., 0] = c[:, None] * axis[..., 0] - s[:, None] * axis[..., 1]
+        axes[..., 1] = s[:, None] * axis[..., 0] + c[:, None] * axis[..., 1]
+        return axes
 
 
 def _clamp_to_rectangles(
@@ -183,9 +191,9 @@ def _rectangle_distance(
     ca: Array, ea: Array, ha: Array, cb: Array, eb: Array, hb: Array
 ) -> tuple[Array, Array, Array, Array]:
     """Distance of two rectangles [M], their witness points [M, 2] each, and separation [M]."""
-    near_b, to_b = _clamp_to_rectangles(_corners(ca, ea, ha), cb, eb, hb)
-    near_a, to_a = _clamp_to_rectangles(_corners(cb, eb, hb), ca, ea, ha)
     corners_a, corners_b = _corners(ca, ea, ha), _corners(cb, eb, hb)
+    near_b, to_b = _clamp_to_rectangles(corners_a, cb, eb, hb)
+    near_a, to_a = _clamp_to_rectangles(corners_b, ca, ea, ha)
     both = np.concatenate([to_b, to_a], axis=1)  # [M, 8]
     best = np.argmin(both, axis=1)
     rows = np.arange(len(ca))
@@ -212,16 +220,19 @@ def piece_distances(
         pieces: the classified pieces.
         centers: world piece centres [B, P, 3] (:meth:`PlanarPieces.place`).
         axes: world footprint axes [B, P, 2].
-        rows_a: base of piece a, per pair [M]; k: its piece index [M].
-        rows_b: base of piece b [M]; l: its piece index [M].
+        rows_a: base of piece a, per pair [M].
+        k: piece a's index in its base [M].
+        rows_b: base of piece b [M].
+        l: piece b's index in its base [M].
     """
     count = len(rows_a)
     distance = np.full(count, np.nan)
     point_a = np.zeros((count, 3))
     point_b = np.zeros((count, 3))
     resolved = np.zeros(count, dtype=bool)
+    bound = np.full(count, -np.inf)
     if count == 0:
-        return PieceDistances(distance, point_a, point_b, resolved)
+        return PieceDistances(distance, point_a, point_b, resolved, bound)
     kind_a, kind_b = pieces.kind[rows_a, k], pieces.kind[rows_b, l]
     # Order every pair so that a sphere, if any, is side a (swap back at the end).
     swap = (kind_b == SPHERE) & (kind_a != SPHERE)
@@ -309,6 +320,13 @@ def piece_distances(
         below = ~level & (full_a_low > full_b_high)
         z_a = np.where(above, full_a_high, np.where(below, full_a_low, z_a))
         z_b = np.where(above, full_b_low, np.where(below, full_b_high, z_b))
+        # Elsewhere the projections' distance still bounds ρ from below.
+        # (Only where the projections are apart: a signed depth has no such bound.)
+        height_gap = np.maximum(zb_low[f] - za_high[f], za_low[f] - zb_high[f])
+        bound[f] = np.maximum(
+            np.where(separated & (footprint > 0.0), footprint, -np.inf),
+            np.where(height_gap > 0.0, height_gap, -np.inf),
+        )
         g = f[good]
         u = unit[good]
         pa[g, :2] = qa[good] + ma[g, None] * u
@@ -321,4 +339,4 @@ def piece_distances(
     distance[:] = rho
     point_a[:] = np.where(swap[:, None], pb, pa)
     point_b[:] = np.where(swap[:, None], pa, pb)
-    return PieceDistances(distance, point_a, point_b, resolved)
+    return PieceDistances(distance, point_a, point_b, resolved, bound)
