@@ -166,6 +166,10 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
         ("{agents: {c: {gain: 1.0}}}", _URDF_DDR, "avoidance.agents.c"),
         ("{backend: bullet}", _URDF_DDR, "avoidance.backend"),
         ("{velocity_dependent: {max_deceleration: 0.0}}", _URDF_DDR, "max_deceleration"),
+        # 'auto' needs a control period, and this run is continuous.
+        ("{steering_limit: auto}", _URDF_DDR, "avoidance.steering_limit"),
+        ("{steering_limit: -2.0}", _URDF_DDR, "avoidance.steering_limit"),
+        ("{steering_limit: fast}", _URDF_DDR, "avoidance.steering_limit"),
         (
             "{}",
             "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05,"
@@ -286,9 +290,13 @@ def test_arm_law_applies_the_full_repulsion_through_the_jacobian():
     assert np.allclose(reacting - plain, -gradient, atol=1e-12)
 
 
+@pytest.mark.parametrize("limit", [None, 0.7, 50.0])
 @pytest.mark.parametrize("rotation", [0.0, 1.4])
-def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation):
-    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic)."""
+def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation, limit):
+    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic).
+
+    With a steering limit G the steering term is built on ĝ = g min(1, G/‖g‖)
+    (active at 0.7 N here, inactive at 50 N), still a function of q."""
     from nhpbc.controllers import PcdController
     from nhpbc.models import DifferentialDriveModel
     from nhpbc.potentials.repulsive_potential import RepulsionPotential
@@ -306,7 +314,7 @@ def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rota
     if rotation:
         c, s = np.cos(rotation), np.sin(rotation)
         repulsion.steering.rotation = np.array([[c, -s], [s, c]])
-    law.attach_repulsion(repulsion)
+    law.attach_repulsion(repulsion, steering_limit=limit)
     q = np.array([-0.4, 0.3, 0.7])
     repulsion.set(q, *provider(q))
     V = law.potential
@@ -320,6 +328,30 @@ def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rota
     g = law.shaping.compute_gradient(q)[:2]
     R = np.eye(2) if not rotation else repulsion.steering.rotation
     assert np.allclose(g, (q[:2] - [2.0, 1.0]) + R @ (H @ (q - center))[:2])
+    steering = V.terms[1].compute_value(q)
+    if limit is not None and np.linalg.norm(g) > limit:
+        # The steering term saw ĝ, of norm G: ½ Q_r (A_sᵀ ĝ)² ≤ ½ Q_r G².
+        assert steering <= 0.5 * 0.3 * limit**2 + 1e-12
+        assert steering == pytest.approx(
+            0.5
+            * 0.3
+            * (limit / np.linalg.norm(g)) ** 2
+            * (np.array([-np.sin(q[2]), np.cos(q[2])]) @ g) ** 2
+        )
+
+
+def test_auto_steering_limit_bounds_the_heading_frequency_by_the_sample_period():
+    """G = 0.2 √(M_dr/Q_r)/T: at ‖g‖ = G the heading loop's √(Q_r G²/M_dr) T is 0.2."""
+    from nhpbc.controllers import PcdController
+    from nhpbc.models import DifferentialDriveModel
+
+    model = DifferentialDriveModel()
+    law = PcdController(model, goal_s=[2.0, 1.0], Q_s=1.0, Q_r=0.3, reduced_damping=[2.0, 1.0])
+    M_dr = law.M_d[1, 1]
+    for rate in (100.0, 200.0):
+        G = law.heading_limit(1.0 / rate)
+        assert np.sqrt(0.3 * G**2 / M_dr) / rate == pytest.approx(0.2)
+    assert law.heading_limit(0.005) == pytest.approx(2.0 * law.heading_limit(0.01))
 
 
 def test_mapped_urdf_geometry_gradient_for_a_built_in_pvtol():

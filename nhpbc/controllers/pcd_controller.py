@@ -50,6 +50,11 @@ from .ida_pbc import IdaPbcController
 #: Branch codes written to logs.
 STEER, HOLD, REAIM = 1, 2, 3
 
+#: Natural frequency × sample period of the heading loop that ``steering_limit: auto``
+#: allows (:meth:`PcdController.heading_limit`): 0.2 kept the exactly symmetric
+#: swap of 8 robots at 100 Hz bounded, 0.48 did not (docs/theory.md §9.3).
+HEADING_RATIO = 0.2
+
 
 @dataclass(frozen=True)
 class BranchSwitch:
@@ -323,16 +328,24 @@ class PcdController(IdaPbcController):
         self.pcd_model: PcdModel = model
         self._build_branches(V_ds)
 
-    def _build_branches(self, shaping: Potential, steered: Potential | None = None) -> None:
+    def _build_branches(
+        self,
+        shaping: Potential,
+        steered: Potential | None = None,
+        steering_limit: float | None = None,
+    ) -> None:
         """Branch potentials on V_ds = ``shaping``: V_ds + V_dr(g) and V_ds + hold.
 
         ``steered`` is the potential whose s-gradient g the steering term
-        aligns with (default ``shaping``; with avoidance, V_ds + U_s).
+        aligns with (default ``shaping``; with avoidance, V_ds + U_s), saturated
+        at ``steering_limit`` [N] if given (:class:`SteeringPotential`).
         """
         model = self.pcd_model
         steered = shaping if steered is None else steered
         self.shaping = steered
-        self.potential = SumPotential([shaping, SteeringPotential(model, steered, self.Q_r)])
+        self.potential = SumPotential(
+            [shaping, SteeringPotential(model, steered, self.Q_r, steering_limit)]
+        )
         self._hold: Potential | None = None
         if self.goal_r is not None and self.Q_r_goal is not None:
             hold_r = QuadraticPotential(
@@ -341,7 +354,11 @@ class PcdController(IdaPbcController):
             self._hold = SumPotential([shaping, hold_r])
 
     def attach_repulsion(
-        self, repulsion: Potential, gyroscopic: float = 0.0, reference: float = 1.0
+        self,
+        repulsion: Potential,
+        gyroscopic: float = 0.0,
+        reference: float = 1.0,
+        steering_limit: float | None = None,
     ) -> None:
         """Put the sensed repulsion into V_ds, so that g includes it (THEORY §9).
 
@@ -349,19 +366,41 @@ class PcdController(IdaPbcController):
         (v_ω = A_sᵀ g) while D_sᵀ g slows the robot along its free direction;
         the re-aim branch feels it too. With ``gyroscopic`` > 0 a skew
         interconnection also turns a robot that drives into a field
-        (:func:`gyroscopic_interconnection`).
+        (:func:`gyroscopic_interconnection`). With ``steering_limit`` G the
+        steering term aligns with g saturated at ‖g‖ = G [N]
+        (:class:`SteeringPotential`; see :meth:`heading_limit` for a G
+        derived from the sample period).
         """
         self.repulsion_term = repulsion
         V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
         # The full field acts on the translation; the steering term sees its
         # saturated form U_s (RepulsivePotential.compute_steering_terms).
         steering = getattr(repulsion, "steering", repulsion)
-        self._build_branches(SumPotential([V_ds, repulsion]), SumPotential([V_ds, steering]))
+        self._build_branches(
+            SumPotential([V_ds, repulsion]), SumPotential([V_ds, steering]), steering_limit
+        )
         if gyroscopic:
             base = self.J.copy()
             self._J_function = GyroscopicInterconnection(
                 self.pcd_model, base, repulsion, gyroscopic, reference
             )
+
+    def heading_limit(self, period: float, ratio: float = HEADING_RATIO) -> float:
+        """G = ratio · √(λ_min(M_dr) / λ_max(Q_r)) / T [N], a steering limit for sample period T.
+
+        The steering term's stiffness about the heading is about
+        Q_r ‖g‖² (‖A_s‖ = 1 for a wheeled base), against the heading inertia
+        M_dr; with ‖g‖ ≤ G its natural frequency stays below ratio / T, the
+        range where a zero-order hold at period T does not pump energy into
+        it (docs/theory.md §9.3).
+        """
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigurationError("control_rate", f"a positive sample period, got {period}")
+        assert self.M_d is not None
+        n_free = self.pcd_model.n_s - self.model.k
+        inertia = float(np.linalg.eigvalsh(self.M_d[n_free:, n_free:])[0])
+        stiffness = float(np.linalg.eigvalsh(self.Q_r)[-1])
+        return ratio * float(np.sqrt(inertia / stiffness)) / period
 
     # -- hybrid structure ----------------------------------------------------
 

@@ -85,9 +85,14 @@ def _geometry(
 
 
 def build_avoidance(
-    spec: AvoidanceSpec, agents: Sequence[Agent], base_dir: Path | None = None
+    spec: AvoidanceSpec,
+    agents: Sequence[Agent],
+    base_dir: Path | None = None,
+    control_rate: float | None = None,
 ) -> Avoidance:
     """The sensing layer of a scenario, with each reacting controller's repulsion attached.
+
+    ``control_rate`` [Hz] is the scenario's (``steering_limit: auto`` needs it).
 
     Raises:
         ConfigurationError: an unknown agent name, an influence distance not
@@ -109,6 +114,21 @@ def build_avoidance(
                 raise ConfigurationError(
                     f"avoidance.exclude[{k}]", f"no agent is named '{name}'", f"use one of {names}"
                 )
+    if spec.steering_limit is not None:
+        if spec.steering_limit == "auto" and control_rate is None:
+            raise ConfigurationError(
+                "avoidance.steering_limit",
+                "'auto' derives the limit from the control period, but the run is continuous",
+                "set control_rate, or give the limit in newtons",
+            )
+        if spec.steering_limit != "auto" and not (
+            np.isfinite(float(spec.steering_limit)) and float(spec.steering_limit) > 0.0
+        ):
+            raise ConfigurationError(
+                "avoidance.steering_limit",
+                f"must be a positive number of newtons or 'auto', got {spec.steering_limit}",
+                "e.g. auto, or 15.0",
+            )
     backend = make_backend(spec.backend, field="avoidance.backend")
     fields, geometries, reacting = [], [], []
     templates: dict[str, PlanarBodyGeometry] = {}
@@ -179,8 +199,27 @@ def build_avoidance(
         field_i = fields[i]
         # U at half the influence distance: where the gyroscopic term is fully on.
         reference = 0.5 * field_i.gain / field_i.influence_distance**2
+        limit = None
+        if spec.steering_limit is not None and wheeled:
+            if not hasattr(agent.controller, "heading_limit"):
+                raise ConfigurationError(
+                    "avoidance.steering_limit",
+                    f"agent '{agent.name}': its law ({agent.controller.describe()}) has no "
+                    "saturated steering term; pcd_ida_pbc has",
+                    "remove steering_limit, or give this agent a pcd_ida_pbc controller",
+                )
+            limit = (
+                agent.controller.heading_limit(1.0 / float(control_rate))
+                if spec.steering_limit == "auto"
+                else float(spec.steering_limit)
+            )
         try:
-            agent.controller.attach_repulsion(repulsion, gyroscopic, reference)
+            if limit is None:
+                agent.controller.attach_repulsion(repulsion, gyroscopic, reference)
+            else:
+                agent.controller.attach_repulsion(
+                    repulsion, gyroscopic, reference, steering_limit=limit
+                )
         except ConfigurationError as error:
             # A setting of this agent's avoidance (γ) is named where it was set;
             # a law that cannot react at all, by its controller.

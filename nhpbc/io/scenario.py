@@ -231,7 +231,7 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
             )
     avoidance = None
     if spec.avoidance is not None:
-        avoidance = build_avoidance(spec.avoidance, agents, base)
+        avoidance = build_avoidance(spec.avoidance, agents, base, spec.control_rate)
     return Scenario(
         spec=spec,
         agents=agents,

@@ -540,6 +540,14 @@ class AvoidanceSpec(_Strict):
         description="wheeled agents: the repulsion the steering term sees is rotated by this "
         "angle [rad] (keep-right rule; 0 = pure APF); the storage function is kept",
     )
+    steering_limit: float | Literal["auto"] | None = Field(
+        None,
+        description="wheeled agents: the steering term aligns with g = ∂(V_ds + U_s)/∂s "
+        "saturated at this norm [N], so that its stiffness Q_r |g|² stays bounded where the "
+        "summed repulsion of many robots is large; 'auto' derives it from the heading inertia "
+        "and the control period, 0.2 √(M_dr/Q_r)/T (needs control_rate); unset: not saturated. "
+        "The storage function is kept",
+    )
     exclude: list[list[str]] = Field(
         default_factory=list,
         description="pairs of agent names never sensed (docking partners: contact is the goal)",
