@@ -4,7 +4,7 @@ The narrow phase of :class:`~nhpbc.collision.avoidance.Avoidance` for
 agents whose pieces are rigidly attached to a base that moves in the plane
 (:class:`~nhpbc.collision.geometry.PlanarBodyGeometry`). Most pieces of such
 a base are of three kinds, each with an exact distance that needs no
-iteration (docs/theory.md §10.6):
+iteration (docs/theory.md §10.7):
 
 - a *vertical prism*: a box with one axis vertical, or a cylinder with a
   vertical axis. It is F × [z₀, z₁] with F a footprint in the plane, a

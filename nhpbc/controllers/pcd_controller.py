@@ -52,7 +52,7 @@ STEER, HOLD, REAIM = 1, 2, 3
 
 #: Natural frequency × sample period of the heading loop that ``steering_limit: auto``
 #: allows (:meth:`PcdController.heading_limit`): 0.2 kept the exactly symmetric
-#: swap of 8 robots at 100 Hz bounded, 0.48 did not (docs/theory.md §9.3).
+#: swap of 8 robots at 100 Hz bounded, 0.48 did not (docs/theory.md §10.6).
 HEADING_RATIO = 0.2
 
 
@@ -392,7 +392,7 @@ class PcdController(IdaPbcController):
         Q_r ‖g‖² (‖A_s‖ = 1 for a wheeled base), against the heading inertia
         M_dr; with ‖g‖ ≤ G its natural frequency stays below ratio / T, the
         range where a zero-order hold at period T does not pump energy into
-        it (docs/theory.md §9.3).
+        it (docs/theory.md §10.6).
         """
         if not (np.isfinite(period) and period > 0.0):
             raise ConfigurationError("control_rate", f"a positive sample period, got {period}")

@@ -14,7 +14,7 @@ With a ``limit`` G the steering term aligns with the saturated g,
 ĝ = g · min(1, G / ‖g‖), still a function of q (the storage function is
 kept): the heading loop's stiffness, about Q_r ‖g‖², is then bounded, which
 the zero-order hold of a sampled law needs near other robots, where g carries
-their summed repulsion (docs/theory.md §9.3).
+their summed repulsion (docs/theory.md §10.6).
 
 Warning (docs/theory.md §6.1, a hole in the paper's proof): ∂V_dr/∂r vanishes not only
 when g = 0 but also where D_s^T g = 0 with g ≠ 0 (heading abeam of the goal,
