@@ -8,16 +8,17 @@ goals, horizon, tolerance and safety margin are run two ways:
 - **ORCA → unicycle**: reciprocal velocity obstacles (van den Berg et al.
   2011, from the PyPI package ``pyrvo``, the ``bench`` extra) pick a planar
   velocity for every robot (a disc around the robot's footprint, inflated by
-  half the safety margin), and each robot tracks it as a unicycle: forward
-  speed the velocity's component along the heading, turn rate proportional
-  to the heading error, both clipped at the diff drive's limits (1 m/s and
-  5 rad/s from the URDF's 20 rad/s wheel speed). The unicycle is kinematic;
+  half the safety margin), and each robot tracks it as a unicycle, exactly
+  at a point 0.1 m ahead of its axle (the near-identity transform: forward
+  speed and turn rate from the point's velocity), clipped at the diff
+  drive's limits (1 m/s and 5 rad/s from the URDF's 20 rad/s wheel speed). The unicycle is kinematic;
   its poses are checked with nhpbc's own distance layer on the same URDF
   geometry, so both columns measure closest approach and collisions alike.
 
 Reported per run: robots arrived (within the scenario's position tolerance
 at the end), the time at which the last of them came within tolerance for
-good, the closest approach over the run (and the pair), collisions, wall
+good, robots that reached the tolerance at some time and when the last did
+(first reached), the closest approach over the run (and the pair), collisions, wall
 time. ORCA is a baseline here, not part of nhpbc.
 
 Run ``python benchmarks/crowd_peers.py`` (writes
@@ -52,10 +53,12 @@ SCENARIOS = ("swap_8_ddr", "cross_4_ddr", "swarm_100_ddr")
 #: Unicycle limits of urdf/diff_drive: 20 rad/s wheels of radius 0.05 m, half track 0.2 m.
 MAX_SPEED = 1.0  # [m/s]
 MAX_TURN = 5.0  # [rad/s]
-#: Turn-rate gain of the heading tracker [1/s].
-TURN_GAIN = 4.0
+#: The tracked point's distance ahead of the axle [m].
+LOOKAHEAD = 0.1
 #: ORCA's settings: neighbour distance [m], neighbours, time horizon [s].
 NEIGHBOUR_DISTANCE, NEIGHBOURS, HORIZON = 3.0, 10, 2.0
+#: Preferred speed min(MAX_SPEED, distance / SLOWDOWN): slowing down within a metre [s].
+SLOWDOWN = 1.0
 #: Size of the random perturbation of preferred velocities [m/s] and its seed.
 PERTURBATION, SEED = 1e-2, 13
 #: ORCA's step [s] (velocities are chosen at this rate; the unicycle integrates at the scenario's).
@@ -83,9 +86,13 @@ def _summary(
 ) -> dict:
     times = [arrival_time(t, errors[:, i], tolerance) for i in range(len(names))]
     arrived = [x for x in times if x is not None]
+    inside = errors <= tolerance
+    reached = [float(t[np.argmax(inside[:, i])]) for i in range(len(names)) if inside[:, i].any()]
     return {
         "robots": len(names),
         "arrived": len(arrived),
+        "reached": len(reached),
+        "all_first_reached_s": max(reached) if len(reached) == len(names) else None,
         "all_arrived_s": max(arrived) if len(arrived) == len(names) else None,
         "last_arrival_s": max(arrived) if arrived else None,
         "closest_approach_m": None if closest is None else closest[0],
@@ -138,7 +145,8 @@ def run_orca(name: str) -> dict:
     count = len(names)
     q = np.array([a.initial.q for a in scenario.spec.agents], dtype=float)
     goals = np.array([a.controller.goal_s for a in scenario.agents], dtype=float)
-    footprint = max(g.radius for g in avoidance.geometries)  # bounding circle of the base
+    # The disc about the tracked point that holds the footprint, plus half the margin.
+    footprint = max(g.radius for g in avoidance.geometries) + LOOKAHEAD
     period = 1.0 / float(scenario.options.control_rate or 100)
     duration = scenario.options.duration
     simulator = pyrvo.RVOSimulator(
@@ -166,12 +174,13 @@ def run_orca(name: str) -> dict:
     for step in range(steps + 1):
         t = step * period
         if step % orca_every == 0:
+            point = q[:, :2] + LOOKAHEAD * np.column_stack([np.cos(q[:, 2]), np.sin(q[:, 2])])
             for i in range(count):
-                simulator.set_agent_position(i, (float(q[i, 0]), float(q[i, 1])))
+                simulator.set_agent_position(i, (float(point[i, 0]), float(point[i, 1])))
                 simulator.set_agent_velocity(i, (float(velocity[i, 0]), float(velocity[i, 1])))
-                to_goal = goals[i] - q[i, :2]
+                to_goal = goals[i] - point[i]
                 distance = float(np.linalg.norm(to_goal))
-                speed = min(MAX_SPEED, distance / ORCA_STEP)
+                speed = min(MAX_SPEED, distance / SLOWDOWN)
                 pref = to_goal / distance * speed if distance > 1e-9 else np.zeros(2)
                 # RVO2's own examples perturb the preferred velocity a little,
                 # or perfectly symmetric crowds stop (ORCA's LP has a
@@ -192,17 +201,19 @@ def run_orca(name: str) -> dict:
                     collided.add((names[c.a], names[c.b]))
         if step == steps:
             break
-        # Unicycle tracking of the ORCA velocity.
-        heading = np.column_stack([np.cos(q[:, 2]), np.sin(q[:, 2])])
-        forward = np.clip(np.sum(wanted * heading, axis=1), -MAX_SPEED, MAX_SPEED)
-        aim = np.arctan2(wanted[:, 1], wanted[:, 0])
-        error = (aim - q[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        still = np.linalg.norm(wanted, axis=1) < 1e-6
-        turn = np.clip(np.where(still, 0.0, TURN_GAIN * error), -MAX_TURN, MAX_TURN)
-        q[:, 0] += period * forward * heading[:, 0]
-        q[:, 1] += period * forward * heading[:, 1]
+        # The unicycle tracks ORCA's velocity at the point LOOKAHEAD ahead of
+        # its axle exactly (the near-identity transform of unicycle control),
+        # up to the speed and turn-rate limits.
+        c, s_ = np.cos(q[:, 2]), np.sin(q[:, 2])
+        forward = np.clip(c * wanted[:, 0] + s_ * wanted[:, 1], -MAX_SPEED, MAX_SPEED)
+        turn = np.clip((-s_ * wanted[:, 0] + c * wanted[:, 1]) / LOOKAHEAD, -MAX_TURN, MAX_TURN)
+        q[:, 0] += period * forward * c
+        q[:, 1] += period * forward * s_
         q[:, 2] += period * turn
-        velocity = forward[:, None] * heading
+        c, s_ = np.cos(q[:, 2]), np.sin(q[:, 2])
+        velocity = np.column_stack(
+            [forward * c - LOOKAHEAD * turn * s_, forward * s_ + LOOKAHEAD * turn * c]
+        )
     wall = time.perf_counter() - start
     return _summary(
         names,
@@ -266,10 +277,13 @@ def main(argv: list[str]) -> int:
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"scenarios": {}}
     if not args.plot:
         for name in args.only or SCENARIOS:
-            entry = results["scenarios"].setdefault(name, {})
             for peer in args.peer or ("nhpbc", "orca_unicycle"):
-                entry[peer] = run_nhpbc(name) if peer == "nhpbc" else run_orca(name)
-                print(name, peer, json.dumps(entry[peer]), flush=True)
+                row = run_nhpbc(name) if peer == "nhpbc" else run_orca(name)
+                print(name, peer, json.dumps(row), flush=True)
+                # Merge into the file as it is now (other runs may have written it).
+                results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+                results.setdefault("scenarios", {}).setdefault(name, {})[peer] = row
+                RESULTS.write_text(json.dumps(results, indent=2) + "\n")
         results["settings"] = {
             "orca": {
                 "package": "pyrvo 0.4.3",
@@ -277,15 +291,17 @@ def main(argv: list[str]) -> int:
                 "neighbour_distance_m": NEIGHBOUR_DISTANCE,
                 "neighbours": NEIGHBOURS,
                 "time_horizon_s": HORIZON,
-                "radius": "bounding circle of the diff drive's geometry + half the safety margin",
+                "radius": "bounding circle of the diff drive's geometry about the tracked point "
+                "+ half the safety margin",
                 "max_speed_m_s": MAX_SPEED,
+                "preferred_speed": "min(max speed, distance to goal / 1 s)",
                 "preferred_velocity_perturbation_m_s": PERTURBATION,
                 "seed": SEED,
             },
             "unicycle": {
                 "max_speed_m_s": MAX_SPEED,
                 "max_turn_rad_s": MAX_TURN,
-                "turn_gain": TURN_GAIN,
+                "tracked_point_ahead_m": LOOKAHEAD,
             },
         }
         RESULTS.write_text(json.dumps(results, indent=2) + "\n")

@@ -124,3 +124,36 @@ def test_two_pvtols_swap_through_matched_repulsion(enabled, tmp_path):
         )
     else:
         assert code == 1 and entry["collided"] and "collided" in statuses
+
+
+def test_exactly_symmetric_swap_stays_bounded_and_safe_with_the_steering_limit():
+    """Every robot on the circle exactly, heading straight through the centre.
+
+    With the parameters of swap_8_ddr and no steering limit, this start
+    chattered in the jam, collided at 14.5 s and diverged (docs/theory.md
+    §10.6); with ``steering_limit: auto`` nothing may diverge, collide or come
+    within the safety margin over the same 16 s."""
+    import numpy as np
+
+    data = yaml.safe_load((SCENARIOS / "swap_8_ddr.yaml").read_text())
+    for k, agent in enumerate(data["agents"]):
+        angle = 2.0 * np.pi * k / 8
+        start = 2.5 * np.array([np.cos(angle), np.sin(angle)])
+        heading = np.arctan2(-start[1], -start[0])
+        agent["initial"]["q"] = [float(start[0]), float(start[1]), float(heading)]
+        agent["controller"] = dict(agent["controller"], goal={"s": (-start).tolist()})
+        agent["model"]["urdf"] = str((SCENARIOS / agent["model"]["urdf"]).resolve())
+    data["avoidance"]["steering_limit"] = "auto"
+    data["duration"] = 16.0
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.simulation import simulate
+
+    scenario = scenario_from_dict(data)
+    result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    assert result.failure is None
+    closest = result.avoidance.closest
+    assert closest[0] > data["avoidance"]["safety_margin"], closest
+    REPORT.append(
+        f"exactly symmetric swap of 8, steering_limit auto, 16 s: closest approach "
+        f"{closest[0]:.3f} m ({closest[1]}--{closest[2]} at {closest[3]:.2f} s)"
+    )
