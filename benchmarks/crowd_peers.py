@@ -9,7 +9,7 @@ goals, horizon, tolerance and safety margin are run two ways:
   2011, from the PyPI package ``pyrvo``, the ``bench`` extra) pick a planar
   velocity for every robot (a disc around the robot's footprint, inflated by
   half the safety margin), and each robot tracks it as a unicycle, exactly
-  at a point 0.1 m ahead of its axle (the near-identity transform: forward
+  at a point 0.05 m ahead of its axle (the near-identity transform: forward
   speed and turn rate from the point's velocity), clipped at the diff
   drive's limits (1 m/s and 5 rad/s from the URDF's 20 rad/s wheel speed). The unicycle is kinematic;
   its poses are checked with nhpbc's own distance layer on the same URDF
@@ -54,7 +54,7 @@ SCENARIOS = ("swap_8_ddr", "cross_4_ddr", "swarm_100_ddr")
 MAX_SPEED = 1.0  # [m/s]
 MAX_TURN = 5.0  # [rad/s]
 #: The tracked point's distance ahead of the axle [m].
-LOOKAHEAD = 0.1
+LOOKAHEAD = 0.05
 #: ORCA's settings: neighbour distance [m], neighbours, time horizon [s].
 NEIGHBOUR_DISTANCE, NEIGHBOURS, HORIZON = 3.0, 10, 2.0
 #: Preferred speed min(MAX_SPEED, distance / SLOWDOWN): slowing down within a metre [s].

@@ -4,6 +4,13 @@
 # the hardest case for potential fields (the summed fields balance the goal
 # pulls in the middle, and symmetry gives no side to pass on). Same law and
 # field as swap_8_ddr.
+#
+# Measured (this file, 30 s): the four stop in the centre with their axles
+# 0.77-0.78 m apart (adjacent) and stay there: all four unfinished, exit 1;
+# nobody collides (closest approach 0.264 m, r0--r3 at 1.63 s, above the
+# 0.05 m margin). The target of issue 13 is 4/4 within 20 s; this design does
+# not reach it (docs/known_limits.md). ORCA tracked by a unicycle jams here
+# too (benchmarks/crowd_peers.py).
 name: cross_4_ddr
 description: four differential drives cross a square through its centre, from exactly symmetric starts
 duration: 30.0
