@@ -170,6 +170,11 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
         ("{steering_limit: auto}", _URDF_DDR, "avoidance.steering_limit"),
         ("{steering_limit: -2.0}", _URDF_DDR, "avoidance.steering_limit"),
         ("{steering_limit: fast}", _URDF_DDR, "avoidance.steering_limit"),
+        # The tank is charged per control sample, and this run is continuous.
+        ("{circulation: {gain: 1.0, tank: 5.0}}", _URDF_DDR, "avoidance.circulation"),
+        ("{circulation: {gain: -1.0, tank: 5.0}}", _URDF_DDR, "avoidance.circulation.gain"),
+        ("{circulation: {gain: 1.0, tank: 0.0}}", _URDF_DDR, "avoidance.circulation.tank"),
+        ("{circulation: {gain: 1.0}}", _URDF_DDR, "avoidance.circulation.tank"),
         (
             "{}",
             "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05,"
@@ -369,3 +374,58 @@ def test_mapped_urdf_geometry_gradient_for_a_built_in_pvtol():
     ]
     avoidance = _avoidance(geometries, rho_0=1.0)
     _check_gradient(avoidance, [np.array([0.0, 0.0, 0.3]), np.array([0.55, 0.1, -0.4])])
+
+
+def test_circulation_force_is_the_turned_saturated_field_and_the_tank_pays_its_work():
+    """F_c = -σ κ E ∂U_s/∂s: perpendicular to the saturated repulsion, κ times as large;
+    at the next sample the tank loses F_c · Δs; an empty tank switches the force off."""
+    from nhpbc.collision.avoidance import AgentRows
+
+    backend = make_backend("coal")
+    geometries = [_ddr(backend), _ddr(backend)]
+    fields = [RepulsivePotential(0.3, 0.8, steering_force=20.0) for _ in geometries]
+    avoidance = Avoidance(["a", "b"], geometries, fields, backend, circulation=1.5, tank_energy=2.0)
+    q = np.array([[0.0, 0.0, 0.3], [0.7, 0.1, 2.0]])
+    avoidance.update(AgentRows(q.copy(), [3, 3]), advance=True)
+    plain = Avoidance(["a", "b"], geometries, fields, backend)
+    plain.update(AgentRows(q.copy(), [3, 3]))
+    g_s = plain.arrays.steering_gradient[:, :2]
+    force = avoidance.circulation_force
+    assert np.allclose(np.sum(force * g_s, axis=1), 0.0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(force, axis=1), 1.5 * np.linalg.norm(g_s, axis=1))
+    # Turned to the left of the repulsive force -g_s: E (-g_s).
+    assert np.allclose(force, np.column_stack([g_s[:, 1], -g_s[:, 0]]))
+    assert np.allclose(avoidance.arrays.gradient[:, :2], plain.arrays.gradient[:, :2] - force)
+    moved = q.copy()
+    moved[:, :2] += np.array([[0.01, -0.02], [-0.03, 0.005]])
+    held = force.copy()
+    avoidance.update(AgentRows(moved, [3, 3]), advance=True)
+    work = np.sum(held * (moved[:, :2] - q[:, :2]), axis=1)
+    assert np.allclose(avoidance.tank, np.clip(2.0 - work, 0.0, 2.0))
+    avoidance.tank[:] = 0.0
+    avoidance.update(AgentRows(moved, [3, 3]), advance=True)
+    assert np.all(avoidance.circulation_force == 0.0)
+
+
+def test_cross_4_ddr_arrives_with_circulation_and_stays_safe():
+    """The shipped exactly symmetric crossing (circulation, steering limit): all four
+    arrive within 20 s (issue 13's target), nobody within the safety margin, tanks in
+    [0, T₀]."""
+    import yaml
+
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.simulation import simulate
+    from nhpbc.simulation.analysis import summarize
+
+    data = yaml.safe_load((ROOT / "scenarios" / "cross_4_ddr.yaml").read_text())
+    for agent in data["agents"]:
+        agent["model"]["urdf"] = str(DDR)
+    data["duration"] = 20.0
+    scenario = scenario_from_dict(data)
+    result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    summary = summarize(scenario.agents, result, 20.0, scenario.tolerances)
+    assert {e["status"] for e in summary["agents"].values()} == {"converged"}
+    assert result.avoidance.closest[0] > data["avoidance"]["safety_margin"]
+    capacity = data["avoidance"]["circulation"]["tank"]
+    for tank in result.avoidance.tank.values():
+        assert np.all((tank >= 0.0) & (tank <= capacity))

@@ -51,6 +51,12 @@ CROWD_SCENARIOS = {"swap_8_ddr", "swarm_100_ddr"}
 #: and the batched evaluation is compared with the per-agent one at seeded
 #: states in tests/test_arm_group.py and tests/test_families.py.
 ONE_BY_ONE = {"arms_crossing"}
+#: Scenarios that use keys the reference predates, so it cannot load them;
+#: their outcomes are tested where the feature is (the reason is given).
+NEWER_THAN_REFERENCE = {
+    "cross_4_ddr": "avoidance.steering_limit and avoidance.circulation (issue 13) are newer "
+    "than the reference; tests/test_avoidance.py runs this scenario",
+}
 #: Per-agent quantities compared by name on ``result.agents[name]``.
 QUANTITIES = ("q", "nu", "p_t", "tau", "H_d", "V_d")
 #: Horizon of the test run [s]; None: the scenario's full duration. A
@@ -61,6 +67,7 @@ HORIZONS: dict[str, float | None] = {
     "arm3_reach": None,  # 8 s, ~1.3 s
     "arms_crossing": 0.3,  # of 8 s: the coal distances make 0.5 s cost ~7 s
     "cart_pendulum_upright": None,  # 60 s, ~1.2 s
+    "cross_4_ddr": 1.0,  # of 20 s; skipped (NEWER_THAN_REFERENCE)
     "ddr_formation": 1.0,  # of 40 s, ~4 s
     "diff_drive_urdf": None,  # 20 s, ~3.5 s
     "full_state": None,  # 20 s (the branch switch at ~12 s), ~1.3 s
@@ -230,6 +237,8 @@ def test_every_listed_horizon_names_a_shipped_scenario():
 
 @pytest.mark.parametrize("name", SCENARIOS, ids=SCENARIOS)
 def test_run_matches_reference(name):
+    if name in NEWER_THAN_REFERENCE:
+        pytest.skip(NEWER_THAN_REFERENCE[name])
     data = adapters.scenario_data(name)
     full_duration = float(data["duration"])
     data["duration"] = horizon(name, data)

@@ -202,6 +202,9 @@ class Avoidance:
         repulsions: Sequence[RepulsionPotential | None] | None = None,
         report_distance: float | None = None,
         batched_narrow_phase: bool = True,
+        circulation: float = 0.0,
+        tank_energy: float = 0.0,
+        circulating: Sequence[bool] | None = None,
     ) -> None:
         """Build the sensing layer.
 
@@ -217,6 +220,11 @@ class Avoidance:
             report_distance: how much farther than the influence distance the
                 logs measure distances [m]; default the largest influence
                 distance, or 0 for teams of more than :data:`LARGE_TEAM` agents.
+            circulation: κ ≥ 0, the gain of the circulation force (see
+                :meth:`_circulate`); 0: none.
+            tank_energy: T₀ [J], each circulating agent's energy tank at the start.
+            circulating: which agents get the circulation force (default all
+                planar bases).
             batched_narrow_phase: wheeled bases' piece pairs get closed-form
                 distances, all pairs at once
                 (:mod:`nhpbc.collision.planar_distance`), and the backend only
@@ -245,6 +253,21 @@ class Avoidance:
             )
         self.report_distance = float(report_distance)
         self.batched_narrow_phase = bool(batched_narrow_phase)
+        if not (np.isfinite(circulation) and circulation >= 0.0):
+            raise ValueError(f"circulation must be a number >= 0, got {circulation}")
+        if circulation and not (np.isfinite(tank_energy) and tank_energy > 0.0):
+            raise ValueError(f"tank_energy must be a positive number, got {tank_energy}")
+        self.circulation = float(circulation)
+        self.tank_capacity = float(tank_energy)
+        count = len(self.names)
+        if circulating is None:
+            circulating = [isinstance(g, PlanarBodyGeometry) for g in self.geometries]
+        self.circulating = np.asarray(circulating, dtype=bool)
+        #: T_i, the energy each agent's circulation may still inject [J].
+        self.tank = np.where(self.circulating, self.tank_capacity, 0.0)
+        #: The circulation force each agent was last given, planar [N, 2] [N].
+        self.circulation_force = np.zeros((count, 2))
+        self._tank_position: Array | None = None
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
         self._width = max(g.n for g in self.geometries)
@@ -626,8 +649,13 @@ class Avoidance:
         qdots: Sequence[Array] | None = None,
         margin: float = 0.0,
         skip: Iterable[int] = (),
+        advance: bool = False,
     ) -> list[Contact]:
         """Sense at ``qs`` (see :meth:`sense`) and write every reacting agent's repulsion.
+
+        ``advance``: ``qs`` is the next sample of the trajectory (a zero-order
+        hold's): the energy tanks of the circulation are charged with the work
+        the held circulation force did since the last one (:meth:`_circulate`).
 
         The repulsion of every agent is also left in :attr:`arrays` (rows in
         agent order, padded to the largest n); the agents in ``skip`` (those a
@@ -635,12 +663,47 @@ class Avoidance:
         """
         contacts = self.sense(qs, qdots, margin)
         self.arrays = self._accumulate(contacts)
+        if self.circulation:
+            self._circulate(qs, advance)
         writes = self._reacting.copy()
         skipped = np.fromiter(skip, dtype=np.int64)
         writes[skipped] = False
         for i in np.flatnonzero(writes).tolist():
             self.write_repulsion(i, qs[i])
         return contacts
+
+    def _circulate(self, qs: Sequence[Array], advance: bool) -> None:
+        r"""Add the circulation force to the planar rows of the repulsion, drawn from a tank.
+
+        Agent i is pushed along its saturated repulsion turned 90° to the
+        left (to the right of the other robot, seen from i, when it is
+        ahead): F_c,i = -σ_i κ E ∂U_s,i/∂s with E = [[0, -1], [1, 0]], in both
+        the translation's and the steering term's gradient, so that the
+        robot also turns into it. F_c is not a gradient: it can inject
+        energy. Each agent's tank T_i pays for it: at every sample,
+        T_i -= F_c,i · Δs_i (the work of the force held since the last
+        sample), and σ_i = clip(T_i / (0.1 T₀), 0, 1) switches the force off
+        as the tank empties; T_i never exceeds T₀ (energy the force takes out
+        refills it up to there). So H_d,i + T_i does not rise where H_d,i alone
+        would not (docs/theory.md §10.8).
+        """
+        rows = np.flatnonzero(self.circulating)
+        if isinstance(qs, AgentRows):
+            position = qs.array[rows, :2]
+        else:
+            position = np.array([np.asarray(qs[i])[:2] for i in rows.tolist()]).reshape(-1, 2)
+        if advance:
+            if self._tank_position is not None:
+                work = np.sum(self.circulation_force[rows] * (position - self._tank_position), 1)
+                self.tank[rows] = np.clip(self.tank[rows] - work, 0.0, self.tank_capacity)
+            self._tank_position = position.copy()
+        gate = np.clip(self.tank[rows] / (0.1 * self.tank_capacity), 0.0, 1.0)
+        arrays = self.arrays
+        g = arrays.steering_gradient[rows, :2]
+        turned = (self.circulation * gate)[:, None] * np.column_stack([-g[:, 1], g[:, 0]])
+        arrays.gradient[rows, :2] += turned
+        arrays.steering_gradient[rows, :2] += turned
+        self.circulation_force[rows] = -turned
 
     def write_repulsion(self, i: int, q: Array) -> None:
         """Write agent i's :class:`RepulsionPotential` at ``q`` from :attr:`arrays`.

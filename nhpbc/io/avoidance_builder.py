@@ -129,6 +129,12 @@ def build_avoidance(
                 f"must be a positive number of newtons or 'auto', got {spec.steering_limit}",
                 "e.g. auto, or 15.0",
             )
+    if spec.circulation is not None and control_rate is None:
+        raise ConfigurationError(
+            "avoidance.circulation",
+            "the energy tank is charged once per control sample, and the run is continuous",
+            "set control_rate, or remove circulation",
+        )
     backend = make_backend(spec.backend, field="avoidance.backend")
     fields, geometries, reacting = [], [], []
     templates: dict[str, PlanarBodyGeometry] = {}
@@ -177,6 +183,14 @@ def build_avoidance(
         safety_margin=spec.safety_margin,
         exclude=[(a, b) for a, b in spec.exclude],
         report_distance=spec.report_distance,
+        circulation=0.0 if spec.circulation is None else spec.circulation.gain,
+        tank_energy=0.0 if spec.circulation is None else spec.circulation.tank,
+        circulating=[
+            reacting[i]
+            and getattr(agent.controller, "wheeled_avoidance", False)
+            and isinstance(geometries[i], PlanarBodyGeometry)
+            for i, agent in enumerate(agents)
+        ],
     )
     repulsions: list[RepulsionPotential | None] = []
     for i, agent in enumerate(agents):

@@ -41,6 +41,8 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays["avoidance/safety_margin"] = np.array(result.avoidance.safety_margin)
         for key, distances in result.avoidance.pair_distances.items():
             arrays[f"avoidance/pairs/{key}"] = distances
+        for name, energy in result.avoidance.tank.items():
+            arrays[f"avoidance/tank/{name}"] = energy
     if result.team is not None:
         arrays["team/lyapunov"] = result.team.lyapunov
         arrays["team/coupling"] = result.team.coupling

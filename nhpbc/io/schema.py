@@ -496,6 +496,21 @@ class AvoidanceAgentSpec(_Strict):
     gyroscopic: float | None = Field(None, ge=0, description="γ of this agent [N·s/m]")
 
 
+class CirculationSpec(_Strict):
+    """The circulation force of wheeled agents and its energy tank (docs/theory.md §10.8)."""
+
+    gain: float = Field(
+        gt=0,
+        description="κ: the force is κ times the saturated repulsion, turned 90° to the left "
+        "(the robot passes the other on the right)",
+    )
+    tank: float = Field(
+        gt=0,
+        description="T₀ [J]: the energy the force may inject into each robot (refilled, up to "
+        "T₀, by the energy it takes out)",
+    )
+
+
 class AvoidanceSpec(_Strict):
     """Artificial potential fields on the distances between the agents' URDF geometry."""
 
@@ -547,6 +562,12 @@ class AvoidanceSpec(_Strict):
         "summed repulsion of many robots is large; 'auto' derives it from the heading inertia "
         "and the control period, 0.2 √(M_dr/Q_r)/T (needs control_rate); unset: not saturated. "
         "The storage function is kept",
+    )
+    circulation: CirculationSpec | None = Field(
+        None,
+        description="wheeled agents: a push along the saturated repulsion turned 90° (pass "
+        "on the right), paid from an energy tank per agent so that H_d + tank does not rise "
+        "(sampled runs only); frees robots that the fields hold in balance",
     )
     exclude: list[list[str]] = Field(
         default_factory=list,

@@ -69,6 +69,8 @@ class Recorder:
             self.edge_errors = np.empty((rows, len(graph.edges)))
         self.min_distance = np.full(rows, np.inf)
         self.pair_logs: dict[tuple[int, int], Array] = {}
+        circulating = team.avoidance is not None and team.avoidance.circulation > 0.0
+        self.tank = np.full((rows, len(team.agents)), np.nan) if circulating else None
 
     @property
     def last_time(self) -> float:
@@ -126,6 +128,8 @@ class Recorder:
                 log[row] = c.distance
                 if c.distance < self.min_distance[row]:
                     self.min_distance[row] = c.distance
+            if self.tank is not None:
+                self.tank[row] = avoidance.tank
         self.row += 1
 
     def record_rows(self, g: int, rows: dict[str, Array]) -> None:
@@ -171,6 +175,13 @@ class Recorder:
             avoidance_entry = avoidance_log(
                 team, self.min_distance[:rows], {k: v[:rows] for k, v in self.pair_logs.items()}
             )
+            if self.tank is not None:
+                names = [agent.name for agent in team.agents]
+                avoidance_entry.tank = {
+                    name: self.tank[:rows, i]
+                    for i, name in enumerate(names)
+                    if team.avoidance.circulating[i]
+                }
         return SimulationResult(
             t=self.t[:rows].copy(),
             agents=logs,

@@ -92,6 +92,9 @@ class AvoidanceLog:
         safety_margin: the configured margin [m].
         reacting: agents whose controller reacts to the repulsion (all, with
             avoidance on; none when it only monitors).
+        tank: per circulating agent, the energy left in its circulation tank
+            at each log sample [N] [J] (empty without ``circulation``);
+            H_d + tank is the storage function of such an agent.
     """
 
     min_distance: Array
@@ -100,6 +103,7 @@ class AvoidanceLog:
     final_sources: dict[str, list[str]]
     safety_margin: float
     reacting: list[str] = field(default_factory=list)
+    tank: dict[str, Array] = field(default_factory=dict)
 
     @property
     def closest(self) -> tuple[float, str, str, float] | None:

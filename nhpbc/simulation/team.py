@@ -190,7 +190,11 @@ class Team:
             q_rows[group.members, : group.n] = group.positions(state)
             qdot_rows[group.members, : group.n] = qdot
         self.avoidance.update(
-            AgentRows(q_rows, sizes), AgentRows(qdot_rows, sizes), margin, skip=self.batched
+            AgentRows(q_rows, sizes),
+            AgentRows(qdot_rows, sizes),
+            margin,
+            skip=self.batched,
+            advance=t is not None,  # a sample: the circulation's tanks are charged
         )
         if t is None:
             return  # a Runge-Kutta stage or a solver's trial point, not the trajectory
