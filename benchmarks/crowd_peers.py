@@ -11,9 +11,10 @@ goals, horizon, tolerance and safety margin are run two ways:
   half the safety margin), and each robot tracks it as a unicycle, exactly
   at a point 0.05 m ahead of its axle (the near-identity transform: forward
   speed and turn rate from the point's velocity), clipped at the diff
-  drive's limits (1 m/s and 5 rad/s from the URDF's 20 rad/s wheel speed). The unicycle is kinematic;
-  its poses are checked with nhpbc's own distance layer on the same URDF
-  geometry, so both columns measure closest approach and collisions alike.
+  drive's limits (1 m/s and 5 rad/s from the URDF's 20 rad/s wheel
+  speed). The unicycle is kinematic; its poses are checked with nhpbc's
+  own distance layer on the same URDF geometry, so both columns measure
+  closest approach and collisions alike.
 
 Reported per run: robots arrived (within the scenario's position tolerance
 at the end), the time at which the last of them came within tolerance for

@@ -91,6 +91,7 @@ EXPLAINED_IN = {
     "AvoidanceSpec": "avoidance-collision-avoidance",
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
+    "CirculationSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
 }
 
