@@ -75,14 +75,20 @@ def _whole_run(n: int, duration: float, flag: bool) -> dict:
     return {"agents": n, "batched": flag, "simulated_s": duration, "wall_s": wall}
 
 
+def _ring(n: int) -> object:
+    data = scaling._ring("ddr", n, 1.0)
+    data["log_rate"] = 2  # the default logs of 10000 agents exceed the memory budget
+    return scenario_from_dict(data)
+
+
 def main() -> dict:
     """All the measurements."""
     swarm = load_scenario(ROOT / "scenarios" / "swarm_100_ddr.yaml")
     results = {
         "machine": {"cpu_count": os.cpu_count(), "load_average": os.getloadavg()},
         "update": {
-            "ddr_ring_1000": _update_times(scenario_from_dict(scaling._ring("ddr", 1000, 1.0))),
-            "ddr_ring_10000": _update_times(scenario_from_dict(scaling._ring("ddr", 10000, 1.0))),
+            "ddr_ring_1000": _update_times(_ring(1000)),
+            "ddr_ring_10000": _update_times(_ring(10000)),
             "swarm_100_start": _update_times(swarm),
             "swarm_100_scaled_0.6": _update_times(swarm, 0.6),
         },
