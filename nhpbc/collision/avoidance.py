@@ -265,7 +265,7 @@ class Avoidance:
         self.circulating = np.asarray(circulating, dtype=bool)
         #: T_i, the energy each agent's circulation may still inject [J].
         self.tank = np.where(self.circulating, self.tank_capacity, 0.0)
-        #: The circulation force each agent was last given, planar [N, 2] [N].
+        #: The circulation force each agent was last given, planar (newtons), [N, 2].
         self.circulation_force = np.zeros((count, 2))
         self._tank_position: Array | None = None
         self.contacts: list[Contact] = []

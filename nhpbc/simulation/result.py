@@ -93,7 +93,7 @@ class AvoidanceLog:
         reacting: agents whose controller reacts to the repulsion (all, with
             avoidance on; none when it only monitors).
         tank: per circulating agent, the energy left in its circulation tank
-            at each log sample [N] [J] (empty without ``circulation``);
+            at each log sample, in joules, [N] (empty without ``circulation``);
             H_d + tank is the storage function of such an agent.
     """
 
