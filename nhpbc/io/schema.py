@@ -567,7 +567,8 @@ class AvoidanceSpec(_Strict):
         None,
         description="wheeled agents: a push along the saturated repulsion turned 90° (pass "
         "on the right), paid from an energy tank per agent so that H_d + tank does not rise "
-        "(sampled runs only); frees robots that the fields hold in balance",
+        "(sampled runs only); frees robots that the fields hold in balance, but can push robots "
+        "into each other when the field is weak against it (docs/known_limits.md)",
     )
     exclude: list[list[str]] = Field(
         default_factory=list,
