@@ -259,8 +259,6 @@ class Avoidance:
             raise ValueError(f"tank_energy must be a positive number, got {tank_energy}")
         self.circulation = float(circulation)
         self.tank_capacity = float(tank_energy)
-        #: d₀ [m]: the circulation fades out between 2 d₀ and d₀ of distance.
-        self.circulation_fade = max(self.safety_margin, 0.05)
         count = len(self.names)
         if circulating is None:
             circulating = [isinstance(g, PlanarBodyGeometry) for g in self.geometries]
@@ -679,9 +677,7 @@ class Avoidance:
 
         Agent i is pushed along its saturated repulsion turned 90° to the
         left (to the right of the other robot, seen from i, when it is
-        ahead): F_c,i = -σ_i κ E Σ_j w(ρ_ij) ∂U_s(ρ_ij)/∂s with
-        E = [[0, -1], [1, 0]] and w(ρ) = clip((ρ - d₀)/d₀, 0, 1) fading each
-        contact's share out near contact (d₀ = max(safety margin, 5 cm)), in both
+        ahead): F_c,i = -σ_i κ E ∂U_s,i/∂s with E = [[0, -1], [1, 0]], in both
         the translation's and the steering term's gradient, so that the
         robot also turns into it. F_c is not a gradient: it can inject
         energy. Each agent's tank T_i pays for it: at every sample,
@@ -703,10 +699,7 @@ class Avoidance:
             self._tank_position = position.copy()
         gate = np.clip(self.tank[rows] / (0.1 * self.tank_capacity), 0.0, 1.0)
         arrays = self.arrays
-        source = getattr(self, "_circulation_source", None)
-        if source is None or source.shape[0] != len(self.names):
-            source = np.zeros((len(self.names), 2))
-        g = source[rows]
+        g = arrays.steering_gradient[rows, :2]
         turned = (self.circulation * gate)[:, None] * np.column_stack([-g[:, 1], g[:, 0]])
         arrays.gradient[rows, :2] += turned
         arrays.steering_gradient[rows, :2] += turned
@@ -748,7 +741,6 @@ class Avoidance:
         """
         count, width = len(self.geometries), self._width
         arrays = RepulsionArrays.zeros(count, width)
-        self._circulation_source = np.zeros((count, 2))
         if not contacts:
             return arrays
         sides = 2 * len(contacts)
@@ -777,13 +769,6 @@ class Avoidance:
         np.add.at(arrays.steering_gradient, agent, du_s[:, None] * grad)
         np.add.at(arrays.steering_hessian, agent, d2u_s[:, None, None] * outer)
         arrays.touched[agent] = True
-        if self.circulation:
-            # The circulation's share of each contact fades out near contact
-            # (full beyond 2 d₀, none within d₀): close in, only the repulsion acts.
-            d0 = self.circulation_fade
-            fade = np.clip((rho - d0) / d0, 0.0, 1.0)
-            self._circulation_source = np.zeros((count, 2))
-            np.add.at(self._circulation_source, agent, (fade * du_s)[:, None] * grad[:, :2])
         return arrays
 
     def repulsion_at(
