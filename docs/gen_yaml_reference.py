@@ -92,6 +92,7 @@ EXPLAINED_IN = {
     "AvoidanceSpec": "avoidance-collision-avoidance",
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
+    "CirculationSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
     "NetworkSpec": "network-delays-loss-failures",
     "EdgeNetworkSpec": "network-delays-loss-failures",

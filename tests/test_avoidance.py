@@ -166,6 +166,15 @@ _URDF_DDR = f"{{type: urdf_wheeled, urdf: {DDR}}}"
         ("{agents: {c: {gain: 1.0}}}", _URDF_DDR, "avoidance.agents.c"),
         ("{backend: bullet}", _URDF_DDR, "avoidance.backend"),
         ("{velocity_dependent: {max_deceleration: 0.0}}", _URDF_DDR, "max_deceleration"),
+        # 'auto' needs a control period, and this run is continuous.
+        ("{steering_limit: auto}", _URDF_DDR, "avoidance.steering_limit"),
+        ("{steering_limit: -2.0}", _URDF_DDR, "avoidance.steering_limit"),
+        ("{steering_limit: fast}", _URDF_DDR, "avoidance.steering_limit"),
+        # The tank is charged per control sample, and this run is continuous.
+        ("{circulation: {gain: 1.0, tank: 5.0}}", _URDF_DDR, "avoidance.circulation"),
+        ("{circulation: {gain: -1.0, tank: 5.0}}", _URDF_DDR, "avoidance.circulation.gain"),
+        ("{circulation: {gain: 1.0, tank: 0.0}}", _URDF_DDR, "avoidance.circulation.tank"),
+        ("{circulation: {gain: 1.0}}", _URDF_DDR, "avoidance.circulation.tank"),
         (
             "{}",
             "{type: differential_drive, mass: 2.0, inertia: 0.1, wheel_radius: 0.05,"
@@ -286,9 +295,13 @@ def test_arm_law_applies_the_full_repulsion_through_the_jacobian():
     assert np.allclose(reacting - plain, -gradient, atol=1e-12)
 
 
+@pytest.mark.parametrize("limit", [None, 0.7, 50.0])
 @pytest.mark.parametrize("rotation", [0.0, 1.4])
-def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation):
-    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic)."""
+def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rotation, limit):
+    """V_d = V_ds + U + V_dr(g_s): the law's ∂V_d/∂q equals differences of V_d (U quadratic).
+
+    With a steering limit G the steering term is built on ĝ = g min(1, G/‖g‖)
+    (active at 0.7 N here, inactive at 50 N), still a function of q."""
     from nhpbc.controllers import PcdController
     from nhpbc.models import DifferentialDriveModel
     from nhpbc.potentials.repulsive_potential import RepulsionPotential
@@ -306,7 +319,7 @@ def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rota
     if rotation:
         c, s = np.cos(rotation), np.sin(rotation)
         repulsion.steering.rotation = np.array([[c, -s], [s, c]])
-    law.attach_repulsion(repulsion)
+    law.attach_repulsion(repulsion, steering_limit=limit)
     q = np.array([-0.4, 0.3, 0.7])
     repulsion.set(q, *provider(q))
     V = law.potential
@@ -320,6 +333,30 @@ def test_wheeled_law_uses_the_full_gradient_of_its_potential_with_repulsion(rota
     g = law.shaping.compute_gradient(q)[:2]
     R = np.eye(2) if not rotation else repulsion.steering.rotation
     assert np.allclose(g, (q[:2] - [2.0, 1.0]) + R @ (H @ (q - center))[:2])
+    steering = V.terms[1].compute_value(q)
+    if limit is not None and np.linalg.norm(g) > limit:
+        # The steering term saw ĝ, of norm G: ½ Q_r (A_sᵀ ĝ)² ≤ ½ Q_r G².
+        assert steering <= 0.5 * 0.3 * limit**2 + 1e-12
+        assert steering == pytest.approx(
+            0.5
+            * 0.3
+            * (limit / np.linalg.norm(g)) ** 2
+            * (np.array([-np.sin(q[2]), np.cos(q[2])]) @ g) ** 2
+        )
+
+
+def test_auto_steering_limit_bounds_the_heading_frequency_by_the_sample_period():
+    """G = 0.2 √(M_dr/Q_r)/T: at ‖g‖ = G the heading loop's √(Q_r G²/M_dr) T is 0.2."""
+    from nhpbc.controllers import PcdController
+    from nhpbc.models import DifferentialDriveModel
+
+    model = DifferentialDriveModel()
+    law = PcdController(model, goal_s=[2.0, 1.0], Q_s=1.0, Q_r=0.3, reduced_damping=[2.0, 1.0])
+    M_dr = law.M_d[1, 1]
+    for rate in (100.0, 200.0):
+        G = law.heading_limit(1.0 / rate)
+        assert np.sqrt(0.3 * G**2 / M_dr) / rate == pytest.approx(0.2)
+    assert law.heading_limit(0.005) == pytest.approx(2.0 * law.heading_limit(0.01))
 
 
 def test_mapped_urdf_geometry_gradient_for_a_built_in_pvtol():
@@ -337,3 +374,58 @@ def test_mapped_urdf_geometry_gradient_for_a_built_in_pvtol():
     ]
     avoidance = _avoidance(geometries, rho_0=1.0)
     _check_gradient(avoidance, [np.array([0.0, 0.0, 0.3]), np.array([0.55, 0.1, -0.4])])
+
+
+def test_circulation_force_is_the_turned_saturated_field_and_the_tank_pays_its_work():
+    """F_c = -σ κ E ∂U_s/∂s: perpendicular to the saturated repulsion, κ times as large;
+    at the next sample the tank loses F_c · Δs; an empty tank switches the force off."""
+    from nhpbc.collision.avoidance import AgentRows
+
+    backend = make_backend("coal")
+    geometries = [_ddr(backend), _ddr(backend)]
+    fields = [RepulsivePotential(0.3, 0.8, steering_force=20.0) for _ in geometries]
+    avoidance = Avoidance(["a", "b"], geometries, fields, backend, circulation=1.5, tank_energy=2.0)
+    q = np.array([[0.0, 0.0, 0.3], [0.7, 0.1, 2.0]])
+    avoidance.update(AgentRows(q.copy(), [3, 3]), advance=True)
+    plain = Avoidance(["a", "b"], geometries, fields, backend)
+    plain.update(AgentRows(q.copy(), [3, 3]))
+    g_s = plain.arrays.steering_gradient[:, :2]
+    force = avoidance.circulation_force
+    assert np.allclose(np.sum(force * g_s, axis=1), 0.0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(force, axis=1), 1.5 * np.linalg.norm(g_s, axis=1))
+    # Turned to the left of the repulsive force -g_s: E (-g_s).
+    assert np.allclose(force, np.column_stack([g_s[:, 1], -g_s[:, 0]]))
+    assert np.allclose(avoidance.arrays.gradient[:, :2], plain.arrays.gradient[:, :2] - force)
+    moved = q.copy()
+    moved[:, :2] += np.array([[0.01, -0.02], [-0.03, 0.005]])
+    held = force.copy()
+    avoidance.update(AgentRows(moved, [3, 3]), advance=True)
+    work = np.sum(held * (moved[:, :2] - q[:, :2]), axis=1)
+    assert np.allclose(avoidance.tank, np.clip(2.0 - work, 0.0, 2.0))
+    avoidance.tank[:] = 0.0
+    avoidance.update(AgentRows(moved, [3, 3]), advance=True)
+    assert np.all(avoidance.circulation_force == 0.0)
+
+
+def test_cross_4_ddr_arrives_with_circulation_and_stays_safe():
+    """The shipped exactly symmetric crossing (circulation, steering limit): all four
+    arrive within 20 s (issue 13's target), nobody within the safety margin, tanks in
+    [0, T₀]."""
+    import yaml
+
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.simulation import simulate
+    from nhpbc.simulation.analysis import summarize
+
+    data = yaml.safe_load((ROOT / "scenarios" / "cross_4_ddr.yaml").read_text())
+    for agent in data["agents"]:
+        agent["model"]["urdf"] = str(DDR)
+    data["duration"] = 20.0
+    scenario = scenario_from_dict(data)
+    result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    summary = summarize(scenario.agents, result, 20.0, scenario.tolerances)
+    assert {e["status"] for e in summary["agents"].values()} == {"converged"}
+    assert result.avoidance.closest[0] > data["avoidance"]["safety_margin"]
+    capacity = data["avoidance"]["circulation"]["tank"]
+    for tank in result.avoidance.tank.values():
+        assert np.all((tank >= 0.0) & (tank <= capacity))

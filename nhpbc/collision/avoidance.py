@@ -42,6 +42,7 @@ from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotent
 from .broadphase import candidate_pairs
 from .distance import DistanceBackend
 from .geometry import AgentGeometry, PlanarBodyGeometry
+from .planar_distance import PieceDistances, PlanarPieces, piece_distances
 
 Array = npt.NDArray[np.float64]
 
@@ -200,6 +201,10 @@ class Avoidance:
         exclude: Iterable[tuple[str, str]] = (),
         repulsions: Sequence[RepulsionPotential | None] | None = None,
         report_distance: float | None = None,
+        batched_narrow_phase: bool = True,
+        circulation: float = 0.0,
+        tank_energy: float = 0.0,
+        circulating: Sequence[bool] | None = None,
     ) -> None:
         """Build the sensing layer.
 
@@ -215,6 +220,16 @@ class Avoidance:
             report_distance: how much farther than the influence distance the
                 logs measure distances [m]; default the largest influence
                 distance, or 0 for teams of more than :data:`LARGE_TEAM` agents.
+            circulation: κ ≥ 0, the gain of the circulation force (see
+                :meth:`_circulate`); 0: none.
+            tank_energy: T₀ [J], each circulating agent's energy tank at the start.
+            circulating: which agents get the circulation force (default all
+                planar bases).
+            batched_narrow_phase: wheeled bases' piece pairs get closed-form
+                distances, all pairs at once
+                (:mod:`nhpbc.collision.planar_distance`), and the backend only
+                the pairs those cannot resolve; False: the backend for every
+                piece pair, one by one.
         """
         if not (len(names) == len(geometries) == len(fields)):
             raise ValueError("names, geometries and fields must have the same length")
@@ -237,6 +252,22 @@ class Avoidance:
                 float(np.max(self._base_influence)) if len(self.names) <= LARGE_TEAM else 0.0
             )
         self.report_distance = float(report_distance)
+        self.batched_narrow_phase = bool(batched_narrow_phase)
+        if not (np.isfinite(circulation) and circulation >= 0.0):
+            raise ValueError(f"circulation must be a number >= 0, got {circulation}")
+        if circulation and not (np.isfinite(tank_energy) and tank_energy > 0.0):
+            raise ValueError(f"tank_energy must be a positive number, got {tank_energy}")
+        self.circulation = float(circulation)
+        self.tank_capacity = float(tank_energy)
+        count = len(self.names)
+        if circulating is None:
+            circulating = [isinstance(g, PlanarBodyGeometry) for g in self.geometries]
+        self.circulating = np.asarray(circulating, dtype=bool)
+        #: T_i, the energy each agent's circulation may still inject [J].
+        self.tank = np.where(self.circulating, self.tank_capacity, 0.0)
+        #: The circulation force each agent was last given, planar (newtons), [N, 2].
+        self.circulation_force = np.zeros((count, 2))
+        self._tank_position: Array | None = None
         self.contacts: list[Contact] = []
         self.pair_evaluations = 0
         self._width = max(g.n for g in self.geometries)
@@ -313,6 +344,7 @@ class Avoidance:
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         cutoffs = np.maximum(influence[pairs[:, 0]], influence[pairs[:, 1]])
         gaps: dict[int, Array] = {}
+        found: dict[int, Contact] = {}
         skip = np.zeros(len(pairs), dtype=bool)
         if pool is not None:
             rows_a, rows_b = pool.row[pairs[:, 0]], pool.row[pairs[:, 1]]
@@ -327,10 +359,23 @@ class Avoidance:
                 )
                 near = np.any(piece_gaps <= cutoffs[both, None, None], axis=(1, 2))
                 skip[both[~near]] = True
-                for m in np.flatnonzero(near):
-                    gaps[int(both[m])] = piece_gaps[m]
+                if self.batched_narrow_phase:
+                    # Every pooled pair is settled here, in one vectorised pass.
+                    skip[both] = True
+                    found = self._pooled_contacts(
+                        pairs, cutoffs, both[near], piece_gaps[near], qdots
+                    )
+                else:
+                    for m in np.flatnonzero(near):
+                        gaps[int(both[m])] = piece_gaps[m]
+        if not np.any(~skip):
+            self.contacts = list(found.values())
+            return self.contacts
         contacts = []
-        for m in np.flatnonzero(~skip):
+        for m in sorted(set(np.flatnonzero(~skip).tolist()) | set(found)):
+            if m in found:
+                contacts.append(found[m])
+                continue
             a, b = int(pairs[m, 0]), int(pairs[m, 1])
             if (a, b) in self.excluded:
                 continue
@@ -348,6 +393,146 @@ class Avoidance:
                 contacts.append(contact)
         self.contacts = contacts
         return contacts
+
+    def _pooled_contacts(
+        self,
+        pairs: npt.NDArray[np.int64],
+        cutoffs: Array,
+        index: npt.NDArray[np.int64],
+        stacked: Array,
+        qdots: Sequence[Array] | None,
+    ) -> dict[int, Contact]:
+        """Contacts of the pooled base pairs ``pairs[index]`` (the batched narrow phase).
+
+        ``stacked`` [M, P, P] holds lower bounds of their piece pairs' distances.
+
+        Every piece pair within reach gets its closed-form distance
+        (:mod:`nhpbc.collision.planar_distance`) in one vectorised pass; the
+        piece pairs it cannot resolve go to the distance backend, one by one,
+        only while their lower bound can still beat the base pair's best.
+        Returns the contacts by index into ``pairs``; a pooled pair missing
+        from the result has no contact within reach.
+        """
+        pool = self._pool
+        assert pool is not None
+        if self.excluded:
+            keep = np.array(
+                [tuple(pairs[m].tolist()) not in self.excluded for m in index.tolist()],
+                dtype=bool,
+            )
+            index, stacked = index[keep], stacked[keep]
+        if index.size == 0:
+            return {}
+        limit = cutoffs[index]
+        count = len(index)
+        rows_a, rows_b = pool.row[pairs[index, 0]], pool.row[pairs[index, 1]]
+        centers, axes = pool.centers, pool.pieces.place_axes(pool._c, pool._s)
+        # Two passes: the piece pair of least bound of every base pair first;
+        # then only the piece pairs whose bound is below the best found.
+        width = stacked.shape[1]
+        flat = stacked.reshape(count, -1)
+        first = np.argmin(flat, axis=1)
+        everyone = np.arange(count)
+        opening = piece_distances(
+            pool.pieces, centers, axes, rows_a, first // width, rows_b, first % width
+        )
+        best = np.where(opening.resolved, opening.distance, np.inf)
+        rest = flat <= np.minimum(best, limit)[:, None]
+        rest[everyone, first] = False
+        m, kl = np.nonzero(rest)
+        m = np.concatenate([everyone, m])
+        kl = np.concatenate([first, kl])
+        k, l = kl // width, kl % width
+        tail = piece_distances(
+            pool.pieces, centers, axes, rows_a[m[count:]], k[count:], rows_b[m[count:]], l[count:]
+        )
+        result = PieceDistances(
+            *(np.concatenate([x, y]) for x, y in zip(opening, tail, strict=True))
+        )
+        self.pair_evaluations += int(m.size)
+        np.minimum.at(best, m[result.resolved], result.distance[result.resolved])
+        # Exact distances of unresolved piece pairs that can still beat the best.
+        rho = np.where(result.resolved, result.distance, np.inf)
+        point_a, point_b = result.point_a, result.point_b
+        bounds = np.maximum(stacked[m, k, l], result.bound)
+        for j in np.flatnonzero(~result.resolved & (bounds < best[m]) & (bounds <= limit[m])):
+            mj = int(m[j])
+            if bounds[j] >= best[mj]:
+                continue
+            ra, rb = int(rows_a[mj]), int(rows_b[mj])
+            a, b = int(pairs[index[mj], 0]), int(pairs[index[mj], 1])
+            pieces_a, pieces_b = self.geometries[a].pieces, self.geometries[b].pieces
+            exact = self.backend.distance(
+                pieces_a[int(k[j])].handle,
+                pool.pose(ra, int(k[j])),
+                pieces_b[int(l[j])].handle,
+                pool.pose(rb, int(l[j])),
+            )
+            self.pair_evaluations += 1
+            rho[j] = float(exact.distance)
+            point_a[j], point_b[j] = exact.point_a, exact.point_b
+            best[mj] = min(best[mj], rho[j])
+        # The closest piece pair of every base pair (the first of equals).
+        order = np.lexsort((np.arange(m.size), rho, m))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = m[order][1:] != m[order][:-1]
+        chosen = order[first]
+        within = rho[chosen] <= limit[m[chosen]]
+        chosen = chosen[within]
+        if chosen.size == 0:
+            return {}
+        pm = index[m[chosen]]
+        a, b = pairs[pm, 0], pairs[pm, 1]
+        pa, pb = point_a[chosen], point_b[chosen]
+        offset = pb - pa
+        gap = np.linalg.norm(offset, axis=1)
+        distance = rho[chosen]
+        normal = np.zeros_like(offset)
+        separated = (distance > 0.0) & (gap > 1e-12)
+        normal[separated] = offset[separated] / gap[separated, None]
+        # Touching or overlapping (from the backend): its normal, recomputed one by one.
+        for j in np.flatnonzero(~separated).tolist():
+            c = chosen[j]
+            ra, rb = int(rows_a[m[c]]), int(rows_b[m[c]])
+            exact = self.backend.distance(
+                self.geometries[int(a[j])].pieces[int(k[c])].handle,
+                pool.pose(ra, int(k[c])),
+                self.geometries[int(b[j])].pieces[int(l[c])].handle,
+                pool.pose(rb, int(l[c])),
+            )
+            normal[j] = np.asarray(exact.normal, dtype=float)
+        base_a, base_b = pool.q[pool.row[a]], pool.q[pool.row[b]]
+        # ∂ρ/∂q = ∓ nᵀ J(p), J(p) = [e_x, e_y, ẑ × (p - base)] (PlanarBodyGeometry).
+        gradient_a = np.empty((chosen.size, 3))
+        gradient_b = np.empty((chosen.size, 3))
+        gradient_a[:, :2] = -normal[:, :2]
+        gradient_b[:, :2] = normal[:, :2]
+        gradient_a[:, 2] = -(
+            -normal[:, 0] * (pa[:, 1] - base_a[:, 1]) + normal[:, 1] * (pa[:, 0] - base_a[:, 0])
+        )
+        gradient_b[:, 2] = -normal[:, 0] * (pb[:, 1] - base_b[:, 1]) + normal[:, 1] * (
+            pb[:, 0] - base_b[:, 0]
+        )
+        approach = np.zeros(chosen.size)
+        if qdots is not None and pool.qdot is not None:
+            qd_a, qd_b = pool.qdot[pool.row[a]], pool.qdot[pool.row[b]]
+            approach = -(np.sum(gradient_a * qd_a, 1) + np.sum(gradient_b * qd_b, 1))
+        return {
+            int(pm[j]): Contact(
+                int(a[j]),
+                int(b[j]),
+                float(distance[j]),
+                pa[j],
+                pb[j],
+                normal[j],
+                int(k[chosen[j]]),
+                int(l[chosen[j]]),
+                float(approach[j]),
+                gradient_a[j],
+                gradient_b[j],
+            )
+            for j in range(chosen.size)
+        }
 
     def _bounding_spheres(self) -> tuple[Array, Array]:
         """Every agent's bounding sphere (after the geometries are placed)."""
@@ -477,8 +662,13 @@ class Avoidance:
         qdots: Sequence[Array] | None = None,
         margin: float = 0.0,
         skip: Iterable[int] = (),
+        advance: bool = False,
     ) -> list[Contact]:
         """Sense at ``qs`` (see :meth:`sense`) and write every reacting agent's repulsion.
+
+        ``advance``: ``qs`` is the next sample of the trajectory (a zero-order
+        hold's): the energy tanks of the circulation are charged with the work
+        the held circulation force did since the last one (:meth:`_circulate`).
 
         The repulsion of every agent is also left in :attr:`arrays` (rows in
         agent order, padded to the largest n); the agents in ``skip`` (those a
@@ -486,12 +676,47 @@ class Avoidance:
         """
         contacts = self.sense(qs, qdots, margin)
         self.arrays = self._accumulate(contacts)
+        if self.circulation:
+            self._circulate(qs, advance)
         writes = self._reacting.copy()
         skipped = np.fromiter(skip, dtype=np.int64)
         writes[skipped] = False
         for i in np.flatnonzero(writes).tolist():
             self.write_repulsion(i, qs[i])
         return contacts
+
+    def _circulate(self, qs: Sequence[Array], advance: bool) -> None:
+        r"""Add the circulation force to the planar rows of the repulsion, drawn from a tank.
+
+        Agent i is pushed along its saturated repulsion turned 90° to the
+        left (to the right of the other robot, seen from i, when it is
+        ahead): F_c,i = -σ_i κ E ∂U_s,i/∂s with E = [[0, -1], [1, 0]], in both
+        the translation's and the steering term's gradient, so that the
+        robot also turns into it. F_c is not a gradient: it can inject
+        energy. Each agent's tank T_i pays for it: at every sample,
+        T_i -= F_c,i · Δs_i (the work of the force held since the last
+        sample), and σ_i = clip(T_i / (0.1 T₀), 0, 1) switches the force off
+        as the tank empties; T_i never exceeds T₀ (energy the force takes out
+        refills it up to there). So H_d,i + T_i does not rise where H_d,i alone
+        would not (docs/theory.md §10.8).
+        """
+        rows = np.flatnonzero(self.circulating)
+        if isinstance(qs, AgentRows):
+            position = qs.array[rows, :2]
+        else:
+            position = np.array([np.asarray(qs[i])[:2] for i in rows.tolist()]).reshape(-1, 2)
+        if advance:
+            if self._tank_position is not None:
+                work = np.sum(self.circulation_force[rows] * (position - self._tank_position), 1)
+                self.tank[rows] = np.clip(self.tank[rows] - work, 0.0, self.tank_capacity)
+            self._tank_position = position.copy()
+        gate = np.clip(self.tank[rows] / (0.1 * self.tank_capacity), 0.0, 1.0)
+        arrays = self.arrays
+        g = arrays.steering_gradient[rows, :2]
+        turned = (self.circulation * gate)[:, None] * np.column_stack([-g[:, 1], g[:, 0]])
+        arrays.gradient[rows, :2] += turned
+        arrays.steering_gradient[rows, :2] += turned
+        self.circulation_force[rows] = -turned
 
     def write_repulsion(self, i: int, q: Array) -> None:
         """Write agent i's :class:`RepulsionPotential` at ``q`` from :attr:`arrays`.
@@ -651,6 +876,7 @@ class _PlanarPool:
         for j, g in enumerate(planar):
             self.local_rotation[j, : len(g.pieces)] = g.local_rotations  # type: ignore[attr-defined]
         self._poses: dict[tuple[int, int], pin.SE3] = {}
+        self.pieces = PlanarPieces(planar)
         # Each piece's box in the base frame (centre, half extents), for the
         # separating-axis bound of :meth:`gaps`; padded pieces are empty.
         self.box_center = np.zeros((len(planar), width, 3))
@@ -728,7 +954,8 @@ class _PlanarPool:
     def gaps(self, rows_a: npt.NDArray[np.int64], rows_b: npt.NDArray[np.int64]) -> Array:
         """Bounding-sphere gaps of every piece pair of the base pairs [M, P, P]."""
         ca, cb = self.centers[rows_a], self.centers[rows_b]
-        distance = np.linalg.norm(ca[:, :, None, :] - cb[:, None, :, :], axis=3)
+        delta = ca[:, :, None, :] - cb[:, None, :, :]
+        distance = np.sqrt(np.einsum("mkli,mkli->mkl", delta, delta))
         return distance - self.piece_radius[rows_a, :, None] - self.piece_radius[rows_b, None, :]
 
     def box_bounds(

@@ -239,7 +239,7 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
             )
     avoidance = None
     if spec.avoidance is not None:
-        avoidance = build_avoidance(spec.avoidance, agents, base)
+        avoidance = build_avoidance(spec.avoidance, agents, base, spec.control_rate)
     network = None
     if spec.network is not None:
         network = build_network(spec.network, spec.graph, graph, agents, spec.control_rate)

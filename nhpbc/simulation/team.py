@@ -309,7 +309,11 @@ class Team:
             q_rows[i, : sizes[i]] = q
             qdot_rows[i, : sizes[i]] = qdot
         self.avoidance.update(
-            AgentRows(q_rows, sizes), AgentRows(qdot_rows, sizes), margin, skip=self.batched
+            AgentRows(q_rows, sizes),
+            AgentRows(qdot_rows, sizes),
+            margin,
+            skip=self.batched,
+            advance=t is not None,  # a sample: the circulation's tanks are charged
         )
         if t is None:
             return  # a Runge-Kutta stage or a solver's trial point, not the trajectory
