@@ -9,10 +9,10 @@
 # 2 (q1 + pi/4)^2. Sampled at 100 Hz; delays uniform in [0.1, 0.3] s from
 # arm1 to arm2 and [0.3, 0.7] s back (our choice; the paper draws its own),
 # 5 % and 10 % loss, through the scattering channel (W = 6, impedance 6).
-# Not the paper's law: each arm runs nhpbc's IDA-PBC arm law (gravity
-# compensation, damping) with the network on its passive (u, z-dot) port; the
-# paper's r-passivity law (lambda = 1) is not implemented. Measured and
-# compared with the paper: docs/teams.md, networks.
+# The paper's law: each arm runs the r-passivity law (type r_passive, lambda = 1,
+# gamma = 3 and kappa = 1 as in the MATLAB code) and sends r = z-dot + lambda z;
+# the edge is a damper on r (through the scattering channel, one damper at each
+# end of the line). Measured and compared with the paper: docs/teams.md, networks.
 name: degroot_two_manipulators_lossy
 description: the two arms with random delays and 5 % / 10 % loss (scattering)
 duration: 20.0
@@ -24,10 +24,14 @@ agents:
       type: urdf
       urdf: ../urdf/planar3/planar3.urdf
       world: {position: [0.5, 0.0, -1.0]}
+      limits: false
     initial: {q: [1.5707963267948966, -0.1, 0.1]}
     controller:
-      type: ida_pbc
-      K_v: 3.0
+      type: r_passive
+      lambda: 1.0
+      gamma: 3.0
+      kappa: 1.0
+      singularity_push: {threshold: 0.15, gain: 5.0}
       posture_weight: [[4.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
       posture: [-0.7853981633974483, 0.0, 0.0]
     cooperative: {frame: ee_link, components: [0, 2]}
@@ -36,8 +40,14 @@ agents:
       type: urdf
       urdf: ../urdf/planar3/planar3.urdf
       world: {position: [-1.5, 0.0, 0.5]}
+      limits: false
     initial: {q: [-0.1, -0.2, -0.3]}
-    controller: {type: ida_pbc, K_v: 3.0}
+    controller:
+      type: r_passive
+      lambda: 1.0
+      gamma: 3.0
+      kappa: 1.0
+      singularity_push: {threshold: 0.15, gain: 5.0}
     cooperative: {frame: ee_link, components: [0, 2]}
 graph:
   edges:

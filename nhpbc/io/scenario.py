@@ -60,6 +60,7 @@ from ..team import (
     topology_edges,
 )
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
+from ..team.r_passive import RPassiveController
 from . import limits
 from .avoidance_builder import build_avoidance
 from .collector import collector_paused
@@ -75,6 +76,7 @@ from .schema import (
     ModelSpec,
     PassiveControllerSpec,
     PcdControllerSpec,
+    RPassiveControllerSpec,
     PointMassSpec,
     PvtolControllerSpec,
     PvtolSpec,
@@ -188,6 +190,14 @@ def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Sc
     if spec.graph is not None:
         graph = build_team(spec.graph, agents, spec.agents)
     for i, agent in enumerate(agents):
+        if isinstance(agent.controller, _PendingTeamLaw) and isinstance(
+            spec.agents[i].controller, RPassiveControllerSpec
+        ):
+            raise ConfigurationError(
+                f"agents[{i}].controller.type",
+                f"agent '{agent.name}' runs the r_passive team law but is in no team",
+                "name it in graph.edges, or use ida_pbc",
+            )
         if isinstance(agent.controller, _PendingTeamLaw):
             raise ConfigurationError(
                 f"agents[{i}].controller.goal.s",
@@ -349,12 +359,23 @@ def build_team(
             raise NotFound(f"{field}.K_d", "team agent", name, members)
     for name in members:
         agent = by_name[name]
-        if isinstance(agent.controller, _PendingTeamLaw) and name in spec.K_d:
+        if (
+            isinstance(agent.controller, _PendingTeamLaw)
+            and name in spec.K_d
+            and not isinstance(agent.controller.spec.controller, RPassiveControllerSpec)
+        ):
             raise ConfigurationError(
                 f"{field}.K_d.{name}",
                 "K_d does not apply to a wheeled member (the network acts through its V_ds)",
                 "damp it with the controller's reduced_damping or K_v",
             )
+        if isinstance(agent.controller, _PendingTeamLaw) and isinstance(
+            agent.controller.spec.controller, RPassiveControllerSpec
+        ):
+            agent.controller = _r_passive_law(
+                agent, agent.controller, variables[name], graph, name, spec.K_d
+            )
+            continue
         if isinstance(agent.controller, _PendingTeamLaw):
             law_spec = agent.controller.spec.controller
             where = f"{agent.controller.field}.controller"
@@ -386,6 +407,50 @@ def build_team(
             field=f"{field}.K_d.{name}",
         )
     return graph
+
+
+def _r_passive_law(
+    agent: Agent,
+    pending: _PendingTeamLaw,
+    variable: CooperativeVariable,
+    graph: CommunicationGraph,
+    name: str,
+    K_d: Any,
+) -> Controller:
+    """The r-passivity law of a team arm (built with the graph: it needs the coupling)."""
+    law_spec = pending.spec.controller
+    assert isinstance(law_spec, RPassiveControllerSpec)
+    where = f"{pending.field}.controller"
+    if name in K_d:
+        raise ConfigurationError(
+            f"graph.K_d.{name}",
+            "K_d does not apply to an r_passive member (γ damps its ż)",
+            "set the controller's gamma instead",
+        )
+    if not isinstance(variable, FramePositionVariable):
+        raise ConfigurationError(
+            f"{pending.field}.cooperative", "r_passive needs cooperative.frame (an arm's frame)"
+        )
+    posture = law_spec.posture
+    push = law_spec.singularity_push
+    if law_spec.posture_weight is not None and posture is None:
+        posture = list(agent.q0)
+    try:
+        return RPassiveController(
+            agent.model,  # type: ignore[arg-type]
+            variable,
+            graph.local_coupling(name),
+            lam=law_spec.lambda_,
+            gamma=law_spec.gamma,
+            kappa=law_spec.kappa,
+            posture=posture,
+            posture_weight=law_spec.posture_weight,
+            push_threshold=push.threshold if push is not None else None,
+            push_gain=push.gain if push is not None else 5.0,
+            field=where,
+        )
+    except ConfigurationError as error:
+        raise prefixed(error, where) from None
 
 
 def build_model(
@@ -605,6 +670,20 @@ def _build_agent(
     if isinstance(model, PinocchioModel):
         model.check_configuration(spec.initial.q, f"{field}.initial.q")
         _check_mass_matrix(model, spec.initial.q, f"{field}.model")
+    if isinstance(spec.controller, RPassiveControllerSpec):
+        # A team arm under the r-passivity law: built with the graph (build_team).
+        if not isinstance(model, PinocchioModel):
+            raise ConfigurationError(
+                f"{field}.controller.type", "'r_passive' needs a model of type 'urdf' (an arm)"
+            )
+        return Agent(
+            spec.name,
+            model,
+            _PendingTeamLaw(spec, field),
+            np.asarray(spec.initial.q),
+            np.asarray(spec.initial.nu if spec.initial.nu is not None else np.zeros(model.n)),
+            _build_limits(spec.model, model, f"{field}.model"),
+        )
     if isinstance(spec.controller, PcdControllerSpec) and (
         spec.controller.goal is None or spec.controller.goal.s is None
     ):

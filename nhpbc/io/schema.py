@@ -340,6 +340,35 @@ class ManipulatorControllerSpec(_Strict):
     )
 
 
+class SingularityPushSpec(_Strict):
+    """The MATLAB code's singularity push of the r-passivity law (theory §9.8)."""
+
+    threshold: float = Field(
+        description="manipulability √det(ΨᵀΨ) below which the push starts [m²]"
+    )
+    gain: float = Field(5.0, description="push along the manipulability gradient [m/s²]")
+
+
+class RPassiveControllerSpec(_Strict):
+    """r-passivity team law of a fully actuated arm (de Groot et al. 2023; theory §9.8)."""
+
+    type: Literal["r_passive"]
+    lambda_: float = Field(
+        1.0,
+        alias="lambda",
+        description="λ > 0 of the exchanged output r = ż + λ z [1/s]",
+    )
+    gamma: float = Field(3.0, description="γ > 0: damping of ż in ṙ = τ_c − γ ż [1/s]")
+    kappa: float = Field(1.0, description="κ > 0: rate of the null-space flow [1/s]")
+    posture_weight: Gain | None = Field(
+        None, description="K_s [n, n] ⪰ 0 of the null-space potential (default none)"
+    )
+    posture: list[float] | None = Field(None, description="q_s of the null-space potential")
+    singularity_push: SingularityPushSpec | None = Field(
+        None, description="bend τ_c away from singular arm configurations (not passive)"
+    )
+
+
 class PvtolGoalSpec(_Strict):
     """Hover point z* (z = (x, y) at θ = 0)."""
 
@@ -393,6 +422,7 @@ ControllerSpec = Annotated[
     | PcdControllerSpec
     | PbscControllerSpec
     | ManipulatorControllerSpec
+    | RPassiveControllerSpec
     | PvtolControllerSpec
     | CartPendulumControllerSpec,
     Field(discriminator="type"),

@@ -454,6 +454,7 @@ class ScatteringChannel:
         sign: Array,
         reverse: npt.NDArray[np.int64],
         x0: Array,
+        damper: npt.NDArray[np.bool_] | None = None,
     ) -> None:
         """Build it.
 
@@ -465,6 +466,8 @@ class ScatteringChannel:
             sign: σ of each link's receiving end [L].
             reverse: the index of the opposite link [L].
             x0: the receiving ends at t = 0 [L, ℓ].
+            damper: links whose receiving end is a damper on r (r-passive
+                agents, §9.8) instead of a spring on z [L] (default: none).
         """
         count = len(network.links)
         self.mask = mask
@@ -473,6 +476,7 @@ class ScatteringChannel:
         self.sign = sign
         self.reverse = reverse
         self.x = x0.copy()
+        self.damper = np.zeros(count, dtype=bool) if damper is None else np.asarray(damper)
         self.out = np.zeros(count)
         self.sent = np.zeros(count)
         self.integral = np.zeros((count, network.dim))  # ∫ a dt sent per link
@@ -481,7 +485,9 @@ class ScatteringChannel:
         dim = network.dim
         eye = np.eye(dim)
         # (b I + 2 W Δ)⁻¹ per link, once.
-        self._solve = np.linalg.inv(impedance[:, None, None] * eye + 2.0 * weight * self.period)
+        # A damper end (§9.8) solves (b I + 2 W) φ = σ 2W r - √(2b) c instead.
+        gain = np.where(self.damper, 1.0, self.period)[:, None, None]
+        self._solve = np.linalg.inv(impedance[:, None, None] * eye + 2.0 * weight * gain)
         self.force = np.zeros((count, dim))  # 2 (x - z) per link: u = 2W (x - z)
 
     def update(self, network: SimulatedNetwork, z_team: Array) -> Array:
@@ -501,15 +507,25 @@ class ScatteringChannel:
         self.used = self.used + c * dt
         self.out += np.where(self.mask, 0.5 * dt * np.sum(c * c, axis=1), 0.0)
         sqrt2b = np.sqrt(2.0 * self.b)
-        spring = np.einsum("lab,lb->la", self.W, z - self.x)  # W (z - x)
+        # W (z - x) at a spring end, W r at a damper end (z holds r there).
+        stretch = np.where(self.damper[:, None], z, z - self.x)
+        spring = np.einsum("lab,lb->la", self.W, stretch)
         rhs = 2.0 * self.sign[:, None] * spring - sqrt2b[:, None] * c
         phi = np.einsum("lab,lb->la", self._solve, rhs)
         x = self.x + dt * self.sign[:, None] * phi
         self.x = np.where(self.mask[:, None], x, self.x)
         f = 2.0 * self.sign[:, None] * np.einsum("lab,lb->la", self.W, z - self.x)
-        a = (f + self.b[:, None] * phi) / sqrt2b[:, None]
         # 2 (x - z): the group multiplies by the edge's W (u = 2W (x - z)).
-        self.force = np.where(self.mask[:, None], 2.0 * (self.x - z), 0.0)
+        force = 2.0 * (self.x - z)
+        if self.damper.any():
+            # Damper ends (z holds r here): f = 2W (σ r - φ), u = 2W (σ φ - r).
+            damped = self.sign[:, None] * z - phi
+            f = np.where(
+                self.damper[:, None], 2.0 * np.einsum("lab,lb->la", self.W, damped), f
+            )
+            force = np.where(self.damper[:, None], -2.0 * self.sign[:, None] * damped, force)
+        a = (f + self.b[:, None] * phi) / sqrt2b[:, None]
+        self.force = np.where(self.mask[:, None], force, 0.0)
         # Link k's receiving end sends on the opposite link.
         waves = np.zeros((len(network.links), network.width))
         outgoing = self.reverse
@@ -527,7 +543,7 @@ class ScatteringChannel:
         """Σ ½ (z - x)ᵀ 2W (z - x) over the scattering ends [J]."""
         e = z_team[network.receiver] - self.x
         values = np.einsum("la,lab,lb->l", e, self.W, e)
-        return float(np.sum(np.where(self.mask, values, 0.0)))
+        return float(np.sum(np.where(self.mask & ~self.damper, values, 0.0)))
 
     def stored_energy(self, network: SimulatedNetwork) -> float:
         """Energy put into the scattering links and not yet let out [J] (≥ 0)."""

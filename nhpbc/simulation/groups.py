@@ -414,7 +414,7 @@ class PerAgentGroup(AgentGroup):
 
     def _received_input(self, state: Any, z: Array | None) -> Array:
         assert self._arrays is not None
-        own = self.controller.compute_cooperative_variable(state.q)[None, :]
+        own = _sent_value(self.controller, state)[None, :]
         return self._arrays.compute(own, None)[0]  # type: ignore[no-any-return]
 
     def evaluate(self, x: Array) -> Any:
@@ -448,7 +448,7 @@ class PerAgentGroup(AgentGroup):
         """Z [1, ℓ]."""
         if not self.cooperative:
             return None
-        return self.controller.compute_cooperative_variable(state.q)[None, :]
+        return _sent_value(self.controller, state)[None, :]
 
     def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
         """[1, ℓ]: the controller's steering vector (None if it sends none)."""
@@ -639,7 +639,7 @@ class FamilyGroup(AgentGroup):
         """Z [N, ℓ]."""
         if not self.cooperative:
             return None
-        return self.controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]
+        return _sent_value(self.controller, state)
 
     def attach_network(self, network: Any) -> None:
         """The members read their neighbours' z (and b) from ``network``'s held messages."""
@@ -650,7 +650,7 @@ class FamilyGroup(AgentGroup):
         assert self.network is not None
         if z is not None:
             return self.network.compute(z[self.members], z)
-        return self.network.compute(self.controller.compute_cooperative_variable(state.q), None)
+        return self.network.compute(_sent_value(self.controller, state), None)
 
     def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
         """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
@@ -747,3 +747,11 @@ class FamilyGroup(AgentGroup):
         if residual.shape[-1] == 0:
             return np.zeros(len(self))
         return np.max(np.abs(residual), axis=-1)  # type: ignore[no-any-return]
+
+
+def _sent_value(controller: Any, state: Any) -> Array:
+    """What a team member sends [..., ℓ]: its z, or r = ż + λ z under the r-passivity law."""
+    output = getattr(controller, "compute_cooperative_output", None)
+    if output is not None:
+        return output(state)  # type: ignore[no-any-return]
+    return controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]

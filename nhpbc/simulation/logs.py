@@ -49,6 +49,9 @@ class Recorder:
                 self.direct_edges = np.array(
                     [0.0 if edge.key in scattering_edges else 1.0 for edge in team.graph.edges]
                 )
+        if team.damper_coupling and team.graph is not None:
+            # r-passive teams (§9.8): the edges are dampers on r and store nothing.
+            self.direct_edges = np.zeros(len(team.graph.edges))
         self.groups = groups
         self.rows = rows
         self.row = 0
@@ -240,8 +243,10 @@ def coupling_of(
     tails, heads, W, offsets, leaders, gains, targets = edges
     e = z[heads] - z[tails] - offsets
     waves = None if network is None else network.scattering
-    if waves is None:
+    if waves is None and direct is None:
         value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    elif waves is None:
+        value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))
     else:
         value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))
         value += waves.spring_energy(np.nan_to_num(z), network)

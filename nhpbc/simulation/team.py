@@ -202,6 +202,13 @@ class Team:
         return b
 
     @property
+    def damper_coupling(self) -> bool:
+        """Every team member runs the r-passivity law: dampers on r, no coupling potential."""
+        return bool(self.cooperative) and all(
+            getattr(self.agents[i].controller, "damper_coupling", False) for i in self.cooperative
+        )
+
+    @property
     def sends_steering(self) -> bool:
         """Some member sends a steering vector with its z (wheeled, one-hop law)."""
         return any(
@@ -265,7 +272,16 @@ class Team:
                 sign[k], x0[k] = 1.0, tail
             else:
                 sign[k], x0[k] = -1.0, tail + edge.offset
-        return kind(network, mask, np.asarray(plan.impedance), weight, sign, reverse, x0)
+        damper = np.array(
+            [
+                getattr(self.agents[link.receiver].controller, "damper_coupling", False)
+                for link in network.links
+            ],
+            dtype=bool,
+        )
+        return kind(
+            network, mask, np.asarray(plan.impedance), weight, sign, reverse, x0, damper & mask
+        )
 
     def message_values(self, z: Array, b: Array | None, width: int) -> Array:
         """Every agent's outgoing message [N, width]: z, then b when the law sends one."""

@@ -8,6 +8,7 @@ from .cooperative import (
     FramePositionVariable,
 )
 from .graph import CommunicationGraph, Edge, Leader, LocalCoupling, topology_edges
+from .r_passive import RPassiveController
 
 __all__ = [
     "CommunicationGraph",
@@ -19,5 +20,6 @@ __all__ = [
     "FramePositionVariable",
     "Leader",
     "LocalCoupling",
+    "RPassiveController",
     "topology_edges",
 ]

@@ -42,6 +42,22 @@ scattering channel the damper sits at each end of the line (§9.8), so the
 line's energy adds to Σ S_i and the sum is non-increasing for any constant
 delay.
 
+**Singularity push** (optional, the MATLAB code's ``getMom``; not passive).
+The task-space law asks for any z̈, also at the edge of the workspace: two
+arms at rest meet at the midpoint of their start positions (Σ τ_c = 0 makes
+the mean of z̈ + (λ+γ) ż vanish), and in the peer's two-arm scenario that
+point is 1.55 m from the first arm's base, beyond its 1.5 m reach. The peer
+keeps the arms away from the singularity by bending τ_c: with the
+manipulability m = √det(ΨᵀΨ), its task-space gradient direction
+n = J⁺ᵀ ∇m / |J⁺ᵀ ∇m| and a smooth step k(m) (1 below m̄/2, 0 above m̄,
+3s² - 2s³ between, s = 2 (m̄ - m)/m̄),
+
+.. math::  τ_c ← τ_c + k (g_m n - \min(τ_cᵀ n, 0) n),
+
+a push of g_m along n and the part of τ_c that drives m down removed. While
+k > 0 it injects energy: the storage argument holds only where the push is
+idle (the summaries say where it acted).
+
 What is nhpbc's and not the peer's: the null-space part is the MATLAB code's
 first-order form (w → 0) written with the projector and its exact rate, not
 the C++ code's second-order form, which has no storage; Ψ̇ and Ṗ are central
@@ -90,6 +106,8 @@ class RPassiveController(CooperativeController):
         kappa: float = 1.0,
         posture: npt.ArrayLike | None = None,
         posture_weight: npt.ArrayLike | None = None,
+        push_threshold: float | None = None,
+        push_gain: float = 5.0,
         field: str = "controller",
     ) -> None:
         """Build the law.
@@ -103,6 +121,8 @@ class RPassiveController(CooperativeController):
             kappa: κ > 0, rate of the null-space flow [1/s].
             posture: q_s of V_s [n] (default: zeros; unused without a weight).
             posture_weight: K_s [n, n] ⪰ 0 (default: no null-space potential).
+            push_threshold: m̄ > 0 of the singularity push (default: no push).
+            push_gain: g_m ≥ 0 of the push [m/s²].
             field: prefix of error messages (the controller's YAML path).
         """
         n = model.n
@@ -143,6 +163,20 @@ class RPassiveController(CooperativeController):
         self.q_s = (
             np.zeros(n) if posture is None else as_vector(posture, n, f"{field}.posture")
         )
+        if push_threshold is not None and not (np.isfinite(push_threshold) and push_threshold > 0):
+            raise ConfigurationError(
+                f"{field}.singularity_push.threshold",
+                f"must be positive (got {push_threshold})",
+                "give a manipulability > 0, or leave the push out",
+            )
+        if not np.isfinite(push_gain) or push_gain < 0.0:
+            raise ConfigurationError(
+                f"{field}.singularity_push.gain", f"must be ≥ 0 (got {push_gain})"
+            )
+        # Structure (one value for a batch): whether the push exists at all.
+        self.push = push_threshold is not None
+        self.push_threshold = np.array([push_threshold if self.push else 1.0])
+        self.push_gain = np.array([float(push_gain)])
 
     # -- the law ------------------------------------------------------------
 
@@ -154,9 +188,46 @@ class RPassiveController(CooperativeController):
         P = np.eye(q.shape[-1]) - J_pinv @ transpose(Psi)
         return z, Psi, J_pinv, P
 
+    def compute_manipulability(self, q: Array) -> Array:
+        """m = √det(ΨᵀΨ) [...] (zero at a singular configuration)."""
+        _, Psi = self.variable.compute(q)
+        return np.sqrt(np.maximum(np.linalg.det(transpose(Psi) @ Psi), 0.0))  # type: ignore[no-any-return]
+
+    def compute_push(self, q: Array, tau_c: Array) -> tuple[Array, Array]:
+        """(τ_c bent by the singularity push [..., ℓ], its weight k [...]) (module docstring)."""
+        m = self.compute_manipulability(q)
+        m_bar = self.push_threshold[..., 0]
+        s = np.clip(2.0 * (m_bar - m) / m_bar, 0.0, 1.0)
+        k = s * s * (3.0 - 2.0 * s)
+        if not np.any(k > 0.0):
+            return tau_c, k
+        h = _STEP
+        n = q.shape[-1]
+        grad = np.stack(
+            [
+                (self.compute_manipulability(q + h * e) - self.compute_manipulability(q - h * e))
+                / (2.0 * h)
+                for e in np.eye(n)
+            ],
+            axis=-1,
+        )
+        _, _, J_pinv, _ = self._projector(q)
+        direction = mtv(J_pinv, grad)
+        direction = direction / np.maximum(
+            np.linalg.norm(direction, axis=-1, keepdims=True), 1e-300
+        )
+        inward = np.minimum(np.sum(tau_c * direction, axis=-1), 0.0)
+        bent = tau_c + k[..., None] * (
+            self.push_gain * direction - inward[..., None] * direction
+        )
+        return bent, k
+
     def compute_parts(self, state: ReducedState, tau_c: Array) -> dict[str, Array]:
         """Every term of the law at a state for the network input τ_c [..., ℓ]."""
         q, qdot = state.q, state.qdot
+        push = np.zeros(q.shape[:-1])
+        if self.push:
+            tau_c, push = self.compute_push(q, tau_c)
         z, Psi, J_pinv, P = self._projector(q)
         h = _STEP
         _, Psi_p, _, P_p = self._projector(q + h * qdot)
@@ -175,7 +246,17 @@ class RPassiveController(CooperativeController):
         M_dot_qdot = np.einsum("...ijk,...k,...j->...i", dM, qdot, qdot)
         tau = mv(state.M, a) + M_dot_qdot + state.dH_dq
         return dict(
-            z=z, z_dot=z_dot, r=r, w=w, a=a, tau=tau, Psi=Psi, P=P, Psi_dot=Psi_dot
+            z=z,
+            z_dot=z_dot,
+            r=r,
+            w=w,
+            a=a,
+            tau=tau,
+            Psi=Psi,
+            P=P,
+            Psi_dot=Psi_dot,
+            tau_c=tau_c,
+            push=push,
         )
 
     def compute_cooperative_output(self, state: ReducedState) -> Array:
