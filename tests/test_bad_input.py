@@ -112,6 +112,26 @@ TEAM: dict[str, Any] = {
 }
 
 
+#: The two r-passive arms of degroot_two_manipulators.yaml (URDF path made absolute).
+_ARMS = Path(__file__).resolve().parents[1] / "scenarios" / "degroot_two_manipulators.yaml"
+
+
+def _arms(change: Callable[[dict], Any]) -> Callable[[dict], None]:
+    """A mutation: the data becomes the two r-passive arms (0.5 s), then ``change`` applies."""
+
+    def mutate(d: dict) -> None:
+        arms = yaml.safe_load(_ARMS.read_text(encoding="utf-8"))
+        urdf = str(_ARMS.parents[1] / "urdf" / "planar3" / "planar3.urdf")
+        for agent in arms["agents"]:
+            agent["model"]["urdf"] = urdf
+        arms["duration"] = 0.5
+        d.clear()
+        d.update(arms)
+        change(d)
+
+    return mutate
+
+
 def _team(network: dict | None = None, edge: dict | None = None, wheeled: bool = False) -> Any:
     """A mutation: the data becomes :data:`TEAM` with these network settings."""
 
@@ -553,6 +573,65 @@ CASES = NETWORK_CASES + [
         "integrator.substeps",
         ["2e+08 Runge–Kutta steps"],
         id="too-many-substeps",
+    ),
+    # Issue 14 item 2: the r-passivity law's keys.
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], **{"lambda": 0.0})),
+        "agents[0].controller.lambda",
+        ["must be positive"],
+        id="r-passive-lambda-zero",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][1]["controller"], **{"lambda": -1.0})),
+        "agents[1].controller.lambda",
+        ["must be positive"],
+        id="r-passive-lambda-negative",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], gamma=0.0)),
+        "agents[0].controller.gamma",
+        ["must be positive"],
+        id="r-passive-gamma-zero",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], kappa=-2.0)),
+        "agents[0].controller.kappa",
+        ["must be positive"],
+        id="r-passive-kappa-negative",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], posture_weight=[[4.0, 0.0]])),
+        "agents[0].controller.posture_weight",
+        [],
+        id="r-passive-posture-weight-shape",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], posture=[0.0, 0.0])),
+        "agents[0].controller.posture",
+        [],
+        id="r-passive-posture-shape",
+    ),
+    pytest.param(
+        _arms(
+            _set(
+                lambda d: d["agents"][0]["controller"], singularity_push={"threshold": 0.0}
+            )
+        ),
+        "agents[0].controller.singularity_push.threshold",
+        ["must be positive"],
+        id="r-passive-push-threshold-zero",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["graph"]["edges"][0], offset=[0.1, 0.0])),
+        "agents[0].controller.type",
+        ["offsets and leaders are not supported"],
+        id="r-passive-edge-offset",
+    ),
+    pytest.param(
+        _arms(_set(lambda d: d["agents"][0]["controller"], K_v=3.0)),
+        "agents[0].controller.K_v",
+        ["unknown key"],
+        id="r-passive-unknown-key",
     ),
     # Issue 17: names are safe folder names and keys, checked before simulating.
     pytest.param(
