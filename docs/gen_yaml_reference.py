@@ -80,6 +80,8 @@ EXPLAINED_IN = {
     "PbscSwitchingSpec": "type-pbsc-baseline-a-reconstruction",
     "ManipulatorControllerSpec": "type-ida_pbc-fully-actuated-robots-from-urdf",
     "ManipulatorGoalSpec": "type-ida_pbc-fully-actuated-robots-from-urdf",
+    "RPassiveControllerSpec": "type-r_passive-team-arms-after-de-groot-et-al-2023",
+    "SingularityPushSpec": "type-r_passive-team-arms-after-de-groot-et-al-2023",
     "PvtolControllerSpec": "type-pvtol_ida_pbc",
     "PvtolGoalSpec": "type-pvtol_ida_pbc",
     "CartPendulumControllerSpec": "type-cart_pendulum_ida_pbc",
@@ -263,6 +265,7 @@ def collect_sections(root: type[BaseModel] = schema.ScenarioSpec) -> list[_Secti
             nested = _nested_models(field.annotation)
             many = len(nested) > 1
             container = typing.get_origin(_strip_annotated(field.annotation))
+            name = field.alias or name
             key = f"{path}.{name}" if path else name
             if container is list:
                 key += "[i]"
@@ -296,7 +299,7 @@ def render_section(section: _Section) -> str:
     lines += ["", "| Key | Type | Default | Constraints | Description |", "|---|---|---|---|---|"]
     for name, field in model.model_fields.items():
         row = [
-            f"`{name}`",
+            f"`{field.alias or name}`",  # the YAML key (`lambda` for lambda_)
             format_type(field.annotation),
             format_default(field),
             format_constraints(field),

@@ -628,6 +628,12 @@ CASES = NETWORK_CASES + [
         id="r-passive-edge-offset",
     ),
     pytest.param(
+        _arms(lambda d: d["agents"][1].update(controller={"type": "ida_pbc", "K_v": 3.0})),
+        "agents[1].controller.type",
+        ["one team cannot mix them"],
+        id="r-passive-mixed-team",
+    ),
+    pytest.param(
         _arms(_set(lambda d: d["agents"][0]["controller"], K_v=3.0)),
         "agents[0].controller.K_v",
         ["unknown key"],

@@ -110,7 +110,8 @@ def test_generated_yaml_reference_has_every_model_once_with_its_defaults():
     assert len(names) == len(set(names))
     for section in sections:
         model = section.model
-        assert _table_keys(page, model.__name__) == list(model.model_fields), model.__name__
+        keys = [info.alias or name for name, info in model.model_fields.items()]
+        assert _table_keys(page, model.__name__) == keys, model.__name__
     # Spot checks against the schema: a required field, a default, a bound.
     assert "| `duration` | float | required | > 0, ≤ 1e+06 | simulated time [s] |" in page
     assert "| `rtol` | float | `1.0e-9` | ≥ 1e-13, ≤ 1 |" in page
@@ -135,7 +136,8 @@ def test_hand_written_yaml_reference_mentions_every_schema_key():
     text = (DOCS / "yaml_reference.md").read_text(encoding="utf-8")
     missing = []
     for section in gen_yaml_reference.collect_sections():
-        for name in section.model.model_fields:
+        for field_name, info in section.model.model_fields.items():
+            name = info.alias or field_name  # the YAML key (`lambda` for lambda_)
             # As `key`, `parent.key`, `key.child` or `{key: ...}`.
             if not re.search(r"`\{?(?:[\w\[\]]+\.)*" + re.escape(name) + r"[`:.\[]", text):
                 missing.append(f"{section.model.__name__}.{name}")

@@ -138,7 +138,7 @@ def _loss(value: Any, field: str) -> tuple[object, ...]:
 
 
 def has_passive_port(controller: Any) -> bool:
-    """The team law exposes a passive (u, ż) port (holonomic and underactuated members)."""
+    """The team law exposes a passive port: (u, ż), or (τ_c, r) under the r_passive law."""
     return hasattr(controller, "law") and hasattr(controller, "K_d")
 
 
@@ -278,6 +278,13 @@ def build_network(
     guarantee, guaranteed = _guarantee(
         links, channels, wheeled, bool(agent_failures) or bool(outages)
     )
+    if any(getattr(agents[index[name]].controller, "push", False) for name in graph.agents):
+        # docs/theory.md §9.8: the r_passive singularity push injects energy.
+        guarantee = (
+            "none while an r_passive arm's singularity push acts (it is not passive); "
+            f"without it: {guarantee}"
+        )
+        guaranteed = False
     return NetworkPlan(
         tuple(links),
         tuple(channels),

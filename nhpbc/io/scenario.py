@@ -406,6 +406,15 @@ def build_team(
             spec.K_d.get(name, 0.0),
             field=f"{field}.K_d.{name}",
         )
+    damped = [name for name in members if getattr(by_name[name].controller, "damper_coupling", 0)]
+    if damped and len(damped) < len(members):
+        others = [name for name in members if name not in damped]
+        raise ConfigurationError(
+            f"agents[{index[others[0]]}].controller.type",
+            f"agents {damped} run r_passive and exchange r = ż + λz, agents {others} exchange z: "
+            "one team cannot mix them",
+            "give every team member type r_passive, or none",
+        )
     return graph
 
 
