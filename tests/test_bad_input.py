@@ -612,11 +612,7 @@ CASES = NETWORK_CASES + [
         id="r-passive-posture-shape",
     ),
     pytest.param(
-        _arms(
-            _set(
-                lambda d: d["agents"][0]["controller"], singularity_push={"threshold": 0.0}
-            )
-        ),
+        _arms(_set(lambda d: d["agents"][0]["controller"], singularity_push={"threshold": 0.0})),
         "agents[0].controller.singularity_push.threshold",
         ["must be positive"],
         id="r-passive-push-threshold-zero",

@@ -67,7 +67,7 @@ def test_closed_loop_is_the_designed_one(index):
         qddot = np.linalg.solve(state.M, p_dot - M_dot @ qdot)
         assert np.allclose(qddot, parts["a"], atol=1e-7)
 
-        def along(dt):
+        def along(dt, q=q, qdot=qdot, qddot=qddot):
             s = _state(agent, q + dt * qdot + 0.5 * dt**2 * qddot, qdot + dt * qddot)
             return law.compute_cooperative_output(s), law.compute_storage(s)
 

@@ -520,9 +520,7 @@ class ScatteringChannel:
         if self.damper.any():
             # Damper ends (z holds r here): f = 2W (σ r - φ), u = 2W (σ φ - r).
             damped = self.sign[:, None] * z - phi
-            f = np.where(
-                self.damper[:, None], 2.0 * np.einsum("lab,lb->la", self.W, damped), f
-            )
+            f = np.where(self.damper[:, None], 2.0 * np.einsum("lab,lb->la", self.W, damped), f)
             force = np.where(self.damper[:, None], -2.0 * self.sign[:, None] * damped, force)
         a = (f + self.b[:, None] * phi) / sqrt2b[:, None]
         self.force = np.where(self.mask[:, None], force, 0.0)

@@ -160,9 +160,7 @@ class RPassiveController(CooperativeController):
                 f"{field}.posture_weight",
                 semidefinite=True,
             )
-        self.q_s = (
-            np.zeros(n) if posture is None else as_vector(posture, n, f"{field}.posture")
-        )
+        self.q_s = np.zeros(n) if posture is None else as_vector(posture, n, f"{field}.posture")
         if push_threshold is not None and not (np.isfinite(push_threshold) and push_threshold > 0):
             raise ConfigurationError(
                 f"{field}.singularity_push.threshold",
@@ -189,7 +187,7 @@ class RPassiveController(CooperativeController):
         return z, Psi, J_pinv, P
 
     def compute_manipulability(self, q: Array) -> Array:
-        """m = √det(ΨᵀΨ) [...] (zero at a singular configuration)."""
+        """M = √det(ΨᵀΨ) [...] (zero at a singular configuration)."""
         _, Psi = self.variable.compute(q)
         return np.sqrt(np.maximum(np.linalg.det(transpose(Psi) @ Psi), 0.0))  # type: ignore[no-any-return]
 
@@ -217,9 +215,7 @@ class RPassiveController(CooperativeController):
             np.linalg.norm(direction, axis=-1, keepdims=True), 1e-300
         )
         inward = np.minimum(np.sum(tau_c * direction, axis=-1), 0.0)
-        bent = tau_c + k[..., None] * (
-            self.push_gain * direction - inward[..., None] * direction
-        )
+        bent = tau_c + k[..., None] * (self.push_gain * direction - inward[..., None] * direction)
         return bent, k
 
     def compute_parts(self, state: ReducedState, tau_c: Array) -> dict[str, Array]:
@@ -260,7 +256,7 @@ class RPassiveController(CooperativeController):
         )
 
     def compute_cooperative_output(self, state: ReducedState) -> Array:
-        """r = ż + λ z [..., ℓ]: what the agent sends its neighbours."""
+        """R = ż + λ z [..., ℓ]: what the agent sends its neighbours."""
         z, Psi = self.variable.compute(state.q)
         return mtv(Psi, state.qdot) + self.lam * z
 
@@ -277,9 +273,7 @@ class RPassiveController(CooperativeController):
         r = mtv(Psi, qdot) + self.lam * z
         w = mv(P, qdot + mv(self.K_s, q - self.q_s))
         gl = (self.gamma * self.lam)[..., 0]
-        return 0.5 * (
-            np.sum(r * r, axis=-1) + gl * np.sum(z * z, axis=-1) + np.sum(w * w, axis=-1)
-        )
+        return 0.5 * (np.sum(r * r, axis=-1) + gl * np.sum(z * z, axis=-1) + np.sum(w * w, axis=-1))
 
     def compute_team_energy(self, state: ReducedState, mode: Any, u: Array) -> DesiredEnergy:
         """(S, ½γλ|z|²): the agent's storage, and its position-like part."""
