@@ -755,6 +755,12 @@ def build_controller(
     ``tolerances`` (default: the defaults of a scenario file) set the stall
     test of ``pcd_ida_pbc``'s re-aim remedy (:meth:`StallEscape.for_tolerances`).
     """
+    if isinstance(spec, RPassiveControllerSpec):
+        raise ConfigurationError(
+            f"{field}.type",
+            "'r_passive' is a team law: it is built with the scenario's graph",
+            "name the agent in graph.edges of a scenario",
+        )
     if isinstance(spec, PassiveControllerSpec):
         if model.m < model.n - model.k:
             raise ConfigurationError(

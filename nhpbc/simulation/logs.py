@@ -245,7 +245,7 @@ def coupling_of(
     waves = None if network is None else network.scattering
     if waves is None and direct is None:
         value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
-    elif waves is None:
+    elif waves is None and direct is not None:
         value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))
     else:
         value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))

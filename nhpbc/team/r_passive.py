@@ -182,8 +182,8 @@ class RPassiveController(CooperativeController):
         """(z, Ψ, J⁺, P) at q [..., n]."""
         z, Psi = self.variable.compute(q)
         Psi = np.broadcast_to(Psi, q.shape[:-1] + Psi.shape[-2:])
-        J_pinv = transpose(np.linalg.solve(transpose(Psi) @ Psi, transpose(Psi)))  # Ψ (ΨᵀΨ)⁻¹
-        P = np.eye(q.shape[-1]) - J_pinv @ transpose(Psi)
+        J_pinv = np.swapaxes(np.linalg.solve(transpose(Psi) @ Psi, transpose(Psi)), -1, -2)
+        P = np.eye(q.shape[-1]) - J_pinv @ transpose(Psi)  # J⁺ = Ψ (ΨᵀΨ)⁻¹ above
         return z, Psi, J_pinv, P
 
     def compute_manipulability(self, q: Array) -> Array:
