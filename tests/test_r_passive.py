@@ -160,3 +160,12 @@ def test_scattering_with_constant_delays_is_passive():
     assert energy.min() >= 0.0 and energy.max() > 0.1
     for errors in result.team.edge_errors.values():
         assert errors[-1] < 1e-2
+
+
+def test_launch_refuses_r_passive_teams():
+    """nhpbc launch's processes exchange z, not r: refused, naming the controller type."""
+    from nhpbc.distributed.agent_loop import check_distributable
+    from nhpbc.exceptions import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match=r"agents\[0\]\.controller\.type"):
+        check_distributable(_arms(push=True))

@@ -109,7 +109,8 @@ def check_distributable(scenario: Any) -> None:
 
     Raises:
         ConfigurationError: naming ``control_rate`` (a continuous run) or
-            ``graph.wheeled_law`` (wheeled members under the one-hop law).
+            ``graph.wheeled_law`` (wheeled members under the one-hop law), or
+            an r_passive member's ``controller.type``.
     """
     if scenario.options.control_rate is None:
         raise ConfigurationError(
@@ -127,6 +128,18 @@ def check_distributable(scenario: Any) -> None:
             "sample, which nhpbc launch does not make yet",
             "set graph.wheeled_law: neighbours_frozen to launch this team (the earlier law, "
             "not passive: docs/theory.md §9.6)",
+        )
+    damped = [
+        (i, a.name)
+        for i, a in enumerate(scenario.agents)
+        if getattr(a.controller, "damper_coupling", False)
+    ]
+    if damped:
+        raise ConfigurationError(
+            f"agents[{damped[0][0]}].controller.type",
+            f"agents {[name for _, name in damped]} run r_passive and exchange r = ż + λz, "
+            "but the processes of nhpbc launch exchange z",
+            "run the scenario with nhpbc run",
         )
 
 
