@@ -12,7 +12,11 @@
 # The paper's law: each arm runs the r-passivity law (type r_passive, lambda = 1,
 # gamma = 3 and kappa = 1 as in the MATLAB code) and sends r = z-dot + lambda z;
 # the edge is a damper on r (through the scattering channel, one damper at each
-# end of the line). Measured and compared with the paper: docs/teams.md, networks.
+# end of the line); the posture term acts in the null space of the first arm.
+# No actuator limits (the peer's code has none; planar3's 200 N m would clip the
+# first 0.15 s). The peer's singularity push (getMom: threshold 0.15, half its
+# mbar of 0.3, gain 5) keeps the arms off the singularity; it is not passive
+# while it acts. Measured and compared with the paper: docs/teams.md, over a network.
 name: degroot_two_manipulators_lossy
 description: the two arms with random delays and 5 % / 10 % loss (scattering)
 duration: 20.0
