@@ -121,7 +121,8 @@ def check_distributable(scenario: Any) -> None:
     """Refuse a scenario that cannot run as separate processes.
 
     Raises:
-        ConfigurationError: naming ``control_rate`` (a continuous run).
+        ConfigurationError: naming ``control_rate`` (a continuous run) or an
+            r_passive member's ``controller.type``.
     """
     if scenario.options.control_rate is None:
         raise ConfigurationError(
@@ -129,6 +130,18 @@ def check_distributable(scenario: Any) -> None:
             "agents in separate processes exchange messages at control samples, "
             "but this scenario is continuous (control_rate: null)",
             "set control_rate, e.g. control_rate: 100",
+        )
+    damped = [
+        (i, a.name)
+        for i, a in enumerate(scenario.agents)
+        if getattr(a.controller, "damper_coupling", False)
+    ]
+    if damped:
+        raise ConfigurationError(
+            f"agents[{damped[0][0]}].controller.type",
+            f"agents {[name for _, name in damped]} run r_passive and exchange r = ż + λz, "
+            "but the processes of nhpbc launch exchange z",
+            "run the scenario with nhpbc run",
         )
 
 
