@@ -16,6 +16,10 @@ Cases (the issue's speed targets):
 - ``arm_100``: 100 arm3 manipulators in a ring at 100 Hz, 2 s;
 - ``paper``: scenarios/paper_single_robot.yaml (continuous, 20 s).
 
+Today's side runs with ``model.limits: false`` and, in teams,
+``graph.wheeled_law: neighbours_frozen``: the old code had neither actuator
+limits nor the one-hop law, and the comparison is of the same physics.
+
 Usage: ``python benchmarks/array_first.py [repeats [case ...]]`` (default 5
 repeats of every case; about 4 minutes). Writes
 benchmarks/results/array_first.json (all cases only).
@@ -23,6 +27,7 @@ benchmarks/results/array_first.json (all cases only).
 
 from __future__ import annotations
 
+import copy
 import gc
 import json
 import platform
@@ -59,8 +64,24 @@ def _cases() -> dict[str, tuple[dict, Path | None, float]]:
     }
 
 
+def _same_physics(data: dict) -> dict:
+    """``data`` without today's additions the old code did not have.
+
+    No actuator limits, and a team's wheeled members on the earlier team law
+    (the one-hop law, today's default, sends one more vector per member).
+    """
+    data = copy.deepcopy(data)
+    for agent in data["agents"]:
+        agent["model"] = {**agent["model"], "limits": False}
+    if isinstance(data.get("graph"), dict):
+        data["graph"] = {**data["graph"], "wheeled_law": "neighbours_frozen"}
+    return data
+
+
 def _once(side: str, data: dict, base: Path | None) -> float:
     build, simulate = SIDES[side]
+    if side == "array-first":
+        data = _same_physics(data)
     scenario = build(data, base) if base is not None else build(data)
     gc.collect()
     start = time.process_time()
