@@ -247,13 +247,9 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     # A signal during the import of a compiled module (matplotlib, meshcat's
     # zmq) becomes an ImportError; held here, it is raised once they are loaded.
     with deferred_signals("its modules are loaded"):
-        from .io.limits import start_state_problem
         from .io.results import trajectory_arrays, write_run
-        from .io.run_guard import RunGuard
+        from .io.run_scenario import run_scenario
         from .io.scenario import load_scenario
-        from .io.start_result import is_empty, start_only_result
-        from .simulation import simulate
-        from .simulation.analysis import Tolerances, summarize
 
         if not args.no_figures:  # matplotlib only when figures are drawn
             from .viz.figures import draw_figures
@@ -274,46 +270,11 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
         raise ConfigurationError("--wall-clock-limit", f"must be in (0, 1e7] s, got {limit:g}")
     if limit is None:
         limit = scenario.spec.integrator.wall_clock_limit
-    mode = "continuous" if scenario.options.control_rate is None else "sampled"
-    beyond = start_state_problem(scenario.agents, scenario.options)
-    if beyond is not None:
-        # Already beyond max_position / max_velocity: diverged at t = 0, nothing to integrate.
-        result = start_only_result(scenario.agents, beyond, mode)
-    else:
-        progress, close = _progress(scenario.options.duration, quiet=args.quiet)
-        guard = RunGuard(scenario.options.duration, limit, progress)
-        try:
-            result = simulate(
-                scenario.agents,
-                scenario.options,
-                progress=guard,
-                graph=scenario.graph,
-                avoidance=scenario.avoidance,
-            )
-        finally:
-            close()
-        if is_empty(result):
-            # Failed before the first logged sample: a run diverged at t = 0.
-            result = start_only_result(
-                scenario.agents,
-                result.failure or "no sample could be logged",
-                result.mode,
-                result.wall_time,
-                result.rhs_evaluations,
-            )
-    tol = scenario.tolerances
-    summary = summarize(
-        scenario.agents,
-        result,
-        scenario.options.duration,
-        Tolerances(
-            position=tol.position,
-            orientation=tol.orientation,
-            settle_position=tol.settle_position,
-            rest_speed=tol.rest_speed,
-            edge=tol.edge,
-        ),
-    )
+    progress, close = _progress(scenario.options.duration, quiet=args.quiet)
+    try:
+        result, summary = run_scenario(scenario, limit, progress)
+    finally:
+        close()
     summary = {"scenario": scenario.name, "source": str(args.scenario), **summary}
     meta = _figure_meta(scenario, summary)
     summary["figure_meta"] = meta
