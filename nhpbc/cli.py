@@ -1,4 +1,4 @@
-"""Command line: ``nhpbc run``, ``nhpbc view``, ``nhpbc validate``, ``nhpbc plot``.
+"""Command line: ``nhpbc run``, ``view``, ``validate``, ``robots``, ``sweep``, ``plot``.
 
 Exit codes: 0 every agent with a goal converged; 1 the run finished but an
 agent stalled, did not finish or diverged, or it reached its wall-clock
@@ -6,6 +6,11 @@ limit, or it could not be saved (read-only, disk full: the message names the
 path); 2 bad input (one message naming the field, no traceback), including
 an output folder that holds files nhpbc did not write; 130 interrupted
 (Ctrl-C or SIGTERM; the staging folder is removed and an earlier run kept).
+
+``sweep`` (:mod:`nhpbc.sweeps`): 0 every run of the sweep ran (its row is
+``ok`` or ``failed``); 1 a row is ``invalid``, ``timeout`` or ``error``, or
+the table could not be saved; 2 a bad sweep file, option or output folder
+(nothing written); 130 interrupted (the finished rows are saved).
 
 The output folder contract (:mod:`nhpbc.io.output_dir`): nhpbc replaces only
 a folder that it wrote itself, checked before simulating.
@@ -39,6 +44,12 @@ _EPILOG_RUN = """example:
   nhpbc run scenarios/paper_single_robot.yaml -o out/paper
   nhpbc run scenarios/full_state.yaml --json --quiet
   nhpbc run scenarios/ddr_formation.yaml --no-scene
+"""
+
+_EPILOG_SWEEP = """example:
+  nhpbc sweep sweeps/paper_basin.yaml -o out/basin --workers 2
+  nhpbc sweep sweeps/swap_eta_rate.yaml --engine ray
+The same command on the same folder skips the finished runs.
 """
 
 _EPILOG_VIEW = """example:
@@ -129,13 +140,39 @@ def _parser() -> argparse.ArgumentParser:
     robots.add_argument("--details", action="store_true", help="also list joints and frames")
     robots.add_argument("--json", action="store_true", help="print the list as JSON")
 
+    sweep = commands.add_parser(
+        "sweep",
+        help="run many variants of a scenario in parallel into one table, with maps",
+        epilog=_EPILOG_SWEEP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sweep.add_argument("sweep", type=Path, help="sweep YAML file (base scenario, parameters)")
+    sweep.add_argument(
+        "-o", "--output", type=Path, help="sweep folder (default out/<name>); resumes into it"
+    )
+    sweep.add_argument("--engine", default="local", choices=("local", "ray"))
+    sweep.add_argument(
+        "--workers", type=int, help="worker processes (default: the CPU count) or Ray CPUs"
+    )
+    sweep.add_argument("--address", help="Ray cluster to connect to (with --engine ray)")
+    sweep.add_argument(
+        "--keep",
+        action="append",
+        default=[],
+        metavar="WHAT",
+        help="also keep 'trajectories' (runs/<id>/trajectory.npz)",
+    )
+    sweep.add_argument("--no-figures", action="store_true", help="skip the figures")
+    sweep.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar, no report")
+
     plot = commands.add_parser(
         "plot",
-        help="redraw the figures of a saved run",
+        help="redraw the figures of a saved run or sweep",
         epilog="example:\n  nhpbc plot out/paper_single_robot --format pdf",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    plot.add_argument("outdir", type=Path, help="folder written by 'nhpbc run'")
+    plot.add_argument("outdir", type=Path, help="folder written by 'nhpbc run' or 'nhpbc sweep'")
     plot.add_argument("--format", default="png", choices=("png", "svg", "pdf"))
     return parser
 
@@ -168,7 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _interrupted(interrupt: KeyboardInterrupt) -> int:
     what = "terminated (SIGTERM)" if isinstance(interrupt, Terminated) else "interrupted"
     saved = getattr(interrupt, "saved", None)
-    done = f"the run was saved to {saved} first" if saved else "nothing was written"
+    said = getattr(interrupt, "saved_what", "the run was saved to {} first")
+    done = said.format(saved) if saved else "nothing was written"
     print(f"nhpbc: {what}; {done}", file=sys.stderr)
     return EXIT_INTERRUPTED
 
@@ -192,6 +230,8 @@ def _main(args: argparse.Namespace) -> int:
             return _robots(args)
         if args.command == "view":
             return _view(args)
+        if args.command == "sweep":
+            return _sweep(args)
         return _plot(args)
     except (SaveError, WallClockExceeded) as error:
         # The run was simulated (or started) but has no saved result: a failed run.
@@ -524,8 +564,36 @@ def _robots(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweeps import load_sweep, run_sweep
+
+    output = args.output
+    if output is None:
+        output = Path("out") / load_sweep(args.sweep).name
+    result = run_sweep(
+        args.sweep,
+        output,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        keep=tuple(args.keep),
+        quiet=args.quiet,
+        figures=not args.no_figures,
+        figure_format=args.format,
+    )
+    return result.exit_code
+
+
 def _plot(args: argparse.Namespace) -> int:
     from .io.saved_run import read_saved_run, write_figures
+    from .sweeps.folder import SWEEP_JSON
+
+    if (args.outdir / SWEEP_JSON).is_file():
+        from .sweeps.sweep import redraw_sweep_figures
+
+        folder, written = redraw_sweep_figures(args.outdir, args.format)
+        print(f"wrote {len(written)} figures to {folder}/")
+        return EXIT_OK
 
     summary, arrays = read_saved_run(args.outdir)
     folder, written = write_figures(args.outdir, arrays, summary, args.format)

@@ -14,6 +14,7 @@ the YAML field and the limit:
   (``duration`` ≤ :data:`MAX_DURATION`, rates ≤ :data:`MAX_RATE`, ...);
 - names: :data:`NAME_PATTERN`, at most :data:`MAX_NAME_LENGTH` characters
   (they become folder names and keys of trajectory.npz);
+- a sweep: at most :data:`MAX_SWEEP_RUNS` runs, counted before any is made;
 - the work: at most :data:`MAX_RK_STEPS` Runge–Kutta steps in sampled mode
   and at most :data:`MAX_LOG_BYTES` of logs, estimated from the duration,
   the rates and the state sizes of the agents.
@@ -66,6 +67,10 @@ MAX_LOG_BYTES = 4 * 2**30
 MAX_FPS = 240.0
 #: Most frames × agents in scene.html; the default frame rate is lowered to fit.
 MAX_SCENE_FRAMES = 2_000_000
+#: Most runs in one sweep (``nhpbc sweep``); the manifest of its folder lists every file.
+MAX_SWEEP_RUNS = 10_000
+#: Most worker processes of a local sweep (``--workers``).
+MAX_WORKERS = 256
 #: Names of scenarios and agents: letters, digits, ``_ - . +``; not starting
 #: with ``.``, ``-`` or ``+`` (so never ``.``, ``..`` or an option).
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from pydantic import ValidationError
 
 from ..collision.avoidance import Avoidance
@@ -81,7 +80,7 @@ from .schema import (
     UrdfModelSpec,
     UrdfWheeledSpec,
 )
-from .yaml_errors import prefixed, read_yaml, renamed, translate
+from .yaml_errors import prefixed, read_text_file, read_yaml_mapping, renamed, translate
 
 
 @dataclass
@@ -113,18 +112,12 @@ def load_scenario(path: str | Path) -> Scenario:
     if not path.is_file():
         error = NotFound("scenario", "file", str(path))
         raise renamed(error, fix="check the path; a relative path starts at the current folder")
-    try:
-        with open(path, "rb") as stream:
-            raw = stream.read(limits.MAX_FILE_BYTES + 1)
-        if len(raw) > limits.MAX_FILE_BYTES:
-            raise ConfigurationError(
-                str(path),
-                f"the file is larger than {limits.human_bytes(limits.MAX_FILE_BYTES)}",
-                "a scenario is a few kilobytes; split it or use YAML aliases",
-            )
-        text = raw.decode("utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigurationError(str(path), f"cannot read the file: {error}") from error
+    text = read_text_file(
+        path,
+        str(path),
+        limits.MAX_FILE_BYTES,
+        "a scenario is a few kilobytes; split it or use YAML aliases",
+    )
     scenario = scenario_from_text(text, source=str(path), base_dir=path.parent)
     scenario.source = path
     return scenario
@@ -138,19 +131,7 @@ def scenario_from_text(
     ``base_dir`` is where relative paths in it (URDF files) start; default
     the current folder.
     """
-    try:
-        data = read_yaml(text, source)  # a SafeLoader with bounded aliases
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
-        problem = getattr(error, "problem", None) or str(error)
-        raise ConfigurationError(
-            where, f"malformed YAML: {problem}", "fix the YAML syntax"
-        ) from error
-    if not isinstance(data, dict):
-        raise ConfigurationError(
-            source, "a scenario must be a YAML mapping (name, duration, agents, ...)"
-        )
+    data = read_yaml_mapping(text, source, "a scenario", "name, duration, agents, ...")
     return scenario_from_dict(data, base_dir)
 
 

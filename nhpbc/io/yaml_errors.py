@@ -7,6 +7,7 @@ whose field is a YAML path such as ``agents[0].controller.Q_s``.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -96,6 +97,43 @@ def read_yaml(text: str, source: str = "<string>") -> Any:
         return loader.construct_document(node)
     finally:
         loader.dispose()
+
+
+def read_yaml_mapping(text: str, source: str, what: str, keys: str) -> dict[Any, Any]:
+    """Parse ``text`` with :func:`read_yaml`; it must be a mapping (``what``, of ``keys``).
+
+    Raises:
+        ConfigurationError: malformed YAML (with line and column), aliases
+            beyond the limits, or a document that is not a mapping.
+    """
+    try:
+        data = read_yaml(text, source)  # a SafeLoader with bounded aliases
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
+        problem = getattr(error, "problem", None) or str(error)
+        raise ConfigurationError(
+            where, f"malformed YAML: {problem}", "fix the YAML syntax"
+        ) from error
+    if not isinstance(data, dict):
+        raise ConfigurationError(source, f"{what} must be a YAML mapping ({keys})")
+    return data
+
+
+def read_text_file(path: Path, field: str, max_bytes: int, hint: str) -> str:
+    """The UTF-8 text of a small input file, refused beyond ``max_bytes`` (``hint`` says why)."""
+    from .limits import human_bytes
+
+    try:
+        with open(path, "rb") as stream:
+            raw = stream.read(max_bytes + 1)
+        if len(raw) > max_bytes:
+            raise ConfigurationError(
+                field, f"the file is larger than {human_bytes(max_bytes)}", hint
+            )
+        return raw.decode("utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigurationError(field, f"cannot read the file: {error}") from error
 
 
 #: Labels pydantic puts in an error path for the members of a plain union.
