@@ -310,7 +310,9 @@ def _parameters(spec: SweepSpec, base: dict[str, Any], scenario_spec: Any) -> li
             domain = Domain(values=list(item.values))
         elif item.range is not None:
             r = item.range
-            domain = Domain(values=[float(v) for v in np.linspace(r.start, r.stop, r.num)])
+            # Rounded to 12 digits: 1.2, not linspace's 1.2000000000000002, in the table.
+            points = np.linspace(r.start, r.stop, r.num)
+            domain = Domain(values=[float(v) for v in np.round(points, 12)])
         else:
             assert item.random is not None  # one of the three (checked by the schema)
             if spec.design == "grid":
