@@ -8,7 +8,8 @@ The library has one family per concept (see ``docs/``):
   and the PBSC baseline;
 - simulation: continuous (events) and sampled (ZOH) closed loops, logs,
   honest outcomes;
-- io: scenario files and results; viz: figures.
+- io: scenario files and results; viz: figures;
+- sweeps: many runs of a scenario in parallel, into one table.
 """
 
 from .controllers import (
@@ -47,6 +48,7 @@ from .potentials import (
 )
 from .robots import load_robot
 from .simulation import Agent, SimulationOptions, SimulationResult, simulate
+from .sweeps import sweep
 
 __version__ = "0.1.0"
 
@@ -86,4 +88,5 @@ __all__ = [
     "StallEscape",
     "SumPotential",
     "simulate",
+    "sweep",
 ]

@@ -26,6 +26,9 @@ from .task import TaskOutcome, run_task
 
 #: Time a worker gets to stop when asked to at the end [s].
 _STOP_GRACE = 5.0
+#: What a worker sends when it starts a run: its clock starts then, not when the run was
+#: sent (a fresh worker spends seconds importing nhpbc first).
+_STARTED = "started"
 
 
 def hard_deadline(timeout: float | None) -> float | None:
@@ -44,6 +47,7 @@ def _worker(connection: Connection, runner: Callable[[Any], TaskOutcome]) -> Non
             return
         if task is None:
             return
+        connection.send(_STARTED)
         connection.send(runner(task))
 
 
@@ -56,7 +60,7 @@ class _Slot:
         self.process.start()
         child.close()
         self.task: Any = None
-        self.started = 0.0
+        self.started: float | None = None  # when the worker began the run
 
     def stop(self, kill: bool = False) -> None:
         if self.process.is_alive() and not kill:
@@ -94,11 +98,13 @@ def local_outcomes(
         while queue or any(s.task is not None for s in slots):
             for slot in slots:
                 if slot.task is None and queue:
-                    slot.task, slot.started = queue.popleft(), time.monotonic()
+                    slot.task, slot.started = queue.popleft(), None
                     slot.connection.send(slot.task)
             busy = [s for s in slots if s.task is not None]
             deadlines = [
-                s.started + d for s in busy if (d := hard_deadline(s.task.timeout)) is not None
+                s.started + d
+                for s in busy
+                if s.started is not None and (d := hard_deadline(s.task.timeout)) is not None
             ]
             wait_for = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
             ready = wait([s.connection for s in busy], timeout=wait_for)
@@ -107,6 +113,9 @@ def local_outcomes(
                 if slot.connection in ready:
                     try:
                         outcome = slot.connection.recv()
+                        if outcome == _STARTED:
+                            slot.started, outcome = time.monotonic(), None
+                            continue
                     except (EOFError, OSError):
                         slot.process.join(_STOP_GRACE)
                         code = slot.process.exitcode
@@ -114,11 +123,13 @@ def local_outcomes(
                             task.run_id,
                             "error",
                             1,
-                            time.monotonic() - slot.started,
+                            time.monotonic() - (slot.started or time.monotonic()),
                             f"the worker process died (exit code {code})",
                         )
                 else:
                     limit = hard_deadline(task.timeout)
+                    if slot.started is None:
+                        continue
                     elapsed = time.monotonic() - slot.started
                     if limit is not None and elapsed >= limit:
                         outcome = TaskOutcome(
@@ -132,10 +143,12 @@ def local_outcomes(
                         )
                 if outcome is None:
                     continue
+                slot.task = None
                 if slot.connection not in ready or not slot.process.is_alive():
                     slot.stop(kill=True)  # hung or dead: a fresh worker takes its place
-                    slots[slots.index(slot)] = slot = _Slot(context, runner)
-                slot.task = None
+                    slots.remove(slot)
+                    if len(queue) > len([s for s in slots if s.task is None]):
+                        slots.append(_Slot(context, runner))
                 yield task, outcome
         finished = True
     finally:

@@ -121,6 +121,7 @@ def run_sweep(
     if output is not None:
         folder, earlier = SweepFolder.open(output, spec.describe())
     rows: dict[str, dict[str, Any]] = {row["run_id"]: row for row in earlier}
+    order = [t.run_id for t in tasks]
     todo = [t for t in tasks if rows.get(t.run_id, {}).get("status") not in FINAL_STATUSES]
     skipped = len(tasks) - len(todo)
     bar = _bar(len(todo), spec.name, quiet)
@@ -142,7 +143,7 @@ def run_sweep(
             if folder is not None:
                 folder.add_run(task.run_id, summary, outcome.arrays)
                 if time.monotonic() - last_flush > FLUSH_EVERY:
-                    folder.write_table(_table(spec, rows))
+                    folder.write_table(_table(spec, rows, order))
                     last_flush = time.monotonic()
             if bar is not None:
                 bar.update(1)
@@ -152,7 +153,7 @@ def run_sweep(
         if bar is not None:
             bar.close()
         if folder is not None:
-            folder.write_table(_table(spec, rows))
+            folder.write_table(_table(spec, rows, order))
             interrupt.saved = folder.shown  # type: ignore[attr-defined]
             interrupt.saved_what = "the finished rows were saved to {}"  # type: ignore[attr-defined]
         raise
@@ -160,7 +161,7 @@ def run_sweep(
         outcomes.close()
         if bar is not None:
             bar.close()
-    table = _table(spec, rows)
+    table = _table(spec, rows, order)
     drawn: list[Path] = []
     if folder is not None:
         folder.write_table(table)
@@ -222,10 +223,14 @@ def _row(spec: Sweep, task: Task, outcome: TaskOutcome) -> dict[str, Any]:
     return row
 
 
-def _table(spec: Sweep, rows: dict[str, dict[str, Any]]) -> Any:
+def _table(spec: Sweep, rows: dict[str, dict[str, Any]], order: list[str]) -> Any:
+    """The rows as a DataFrame: the design's order, then rows of earlier designs (resumed)."""
     import pandas as pd
 
-    frame = pd.DataFrame(list(rows.values()), columns=spec.columns)
+    ours = [rows[i] for i in order if i in rows]
+    known = set(order)
+    ours += [row for key, row in rows.items() if key not in known]
+    frame = pd.DataFrame(ours, columns=spec.columns)
     for column in frame.columns:
         if frame[column].dtype != object:
             continue
