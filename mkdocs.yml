@@ -73,6 +73,7 @@ nav:
       - Add your own robot: add_a_robot.md
       - Extend nhpbc (model, law, design): extending.md
       - Robots from URDF: robots.md
+      - Sweeps and basin maps: sweeps.md
   - Gallery: gallery.md
   - Theory: theory.md
   - Known limits: known_limits.md

@@ -7,8 +7,9 @@
 - One parameter: each agent's final position error and settling time
   against it, coloured by status (``metrics``).
 - Two or more: heat maps over the first two parameters of the success rate
-  (the fraction of runs whose row is ``ok``) and of the mean settling time
-  over agents and runs (``heatmaps``); further parameters are averaged over.
+  (the share of runs whose row is ``ok``), of the share of agents that
+  converged, and of the mean settling time over agents and runs
+  (``heatmaps``); further parameters are averaged over.
 """
 
 from __future__ import annotations
@@ -109,6 +110,9 @@ def _basin(
 
 
 def _numeric(values: Any) -> np.ndarray | None:
+    """Values as floats (None as NaN), or None if they are not numbers (true/false are not)."""
+    if any(isinstance(v, (bool, np.bool_)) for v in values):
+        return None
     try:
         array = np.asarray([np.nan if v is None else float(v) for v in values], dtype=float)
     except (TypeError, ValueError):
@@ -174,41 +178,42 @@ def _heatmaps(table: Any, meta: dict[str, Any], out: Path, fmt: str) -> list[Pat
     xs, x_labels = _axis(list(table[p_x]))
     ys, y_labels = _axis(list(table[p_y]))
     success = np.full((len(ys), len(xs)), np.nan)
+    agents_in = np.full((len(ys), len(xs)), np.nan)
     settling = np.full((len(ys), len(xs)), np.nan)
     settle_columns = [c for c in table.columns if c.endswith(".settling_time")]
+    status_columns = [f"agents[{a}].status" for a in meta.get("agents", [])]
+    status_columns = [c for c in status_columns if c in table]
     for i, y in enumerate(ys):
         for j, x in enumerate(xs):
             cell = table[(table[p_x].astype(str) == str(x)) & (table[p_y].astype(str) == str(y))]
             if len(cell) == 0:
                 continue
             success[i, j] = float(np.mean(cell["status"] == "ok"))
+            if status_columns:
+                statuses = np.concatenate([cell[c].to_numpy() for c in status_columns])
+                agents_in[i, j] = float(np.mean(statuses == "converged"))
             if settle_columns:
                 times = np.concatenate([_numeric(cell[c]) for c in settle_columns])
                 if np.any(np.isfinite(times)):
                     settling[i, j] = float(np.nanmean(times))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    for ax, grid, title, cmap in (
-        (axes[0], success, "success rate (row ok)", "RdYlGn"),
-        (axes[1], settling, "mean settling time [s]", "viridis"),
-    ):
-        image = ax.imshow(
-            grid,
-            origin="lower",
-            aspect="auto",
-            cmap=cmap,
-            vmin=0.0 if grid is success else None,
-            vmax=1.0 if grid is success else None,
-        )
+    panels = [(success, "share of runs ok (every agent converged)", "RdYlGn", True)]
+    if status_columns:
+        panels.append((agents_in, "share of agents converged", "RdYlGn", True))
+    panels.append((settling, "mean settling time [s]", "viridis", False))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.8), squeeze=False)
+    for ax, (grid, title, cmap, share) in zip(axes[0], panels, strict=True):
+        limits = {"vmin": 0.0, "vmax": 1.0} if share else {}
+        image = ax.imshow(grid, origin="lower", aspect="auto", cmap=cmap, **limits)
         for i in range(len(ys)):
             for j in range(len(xs)):
                 if np.isfinite(grid[i, j]):
-                    text = f"{grid[i, j]:.2f}" if grid is success else f"{grid[i, j]:.1f}"
+                    text = f"{grid[i, j]:.2f}" if share else f"{grid[i, j]:.1f}"
                     ax.text(j, i, text, ha="center", va="center", fontsize=8, color="k")
         ax.set_xticks(range(len(xs)), x_labels, rotation=45, fontsize=8)
         ax.set_yticks(range(len(ys)), y_labels, fontsize=8)
         ax.set_xlabel(p_x)
         ax.set_ylabel(p_y)
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
         fig.colorbar(image, ax=ax)
     rest = meta["parameters"][2:]
     note = f" (averaged over {', '.join(rest)})" if rest else ""
