@@ -122,6 +122,23 @@ def test_a_path_that_does_not_resolve_names_it_and_the_fix(path, fragments):
         assert fragment in str(caught.value)
 
 
+@pytest.mark.parametrize("name", ["paper_basin", "paper_basin_coarse", "swap_eta_rate"])
+def test_shipped_sweeps_resolve(name):
+    sweep = load_sweep(ROOT / "sweeps" / f"{name}.yaml")
+    runs = {"paper_basin": 21 * 21 * 8, "paper_basin_coarse": 11 * 11 * 8, "swap_eta_rate": 15}
+    assert len(sweep.tasks()) == runs[name]
+    if name.startswith("paper_basin"):  # stall_escape set explicitly both ways
+        escape = {a["name"]: a["controller"]["stall_escape"] for a in sweep.base["agents"]}
+        assert escape == {"plain": False, "escape": True}
+X
+
+
+def test_the_coarse_basin_is_a_subset_of_the_full_one():
+    coarse = {t.run_id for t in load_sweep(ROOT / "sweeps" / "paper_basin_coarse.yaml").tasks()}
+    full = {t.run_id for t in load_sweep(ROOT / "sweeps" / "paper_basin.yaml").tasks()}
+    assert coarse < full
+
+
 # -- bad sweep files through the command line ------------------------------------------
 
 
