@@ -130,7 +130,7 @@ def test_shipped_sweeps_resolve(name):
     if name.startswith("paper_basin"):  # stall_escape set explicitly both ways
         escape = {a["name"]: a["controller"]["stall_escape"] for a in sweep.base["agents"]}
         assert escape == {"plain": False, "escape": True}
-X
+        assert 4.0 in sweep.parameters[0].domain.values  # the goal x is on the grid
 
 
 def test_the_coarse_basin_is_a_subset_of_the_full_one():
