@@ -136,7 +136,7 @@ class _Writing:
     def __enter__(self) -> None:
         self.held.__enter__()
 
-    def __exit__(self, kind: Any, error: Any, trace: Any) -> bool:
+    def __exit__(self, kind: Any, error: Any, trace: Any) -> None:
         try:
             if error is None:
                 write_manifest(self.folder.path, [TMP, *self.folder.files])
@@ -149,7 +149,6 @@ class _Writing:
                 ) from error
         finally:
             self.held.__exit__(None, None, None)
-        return False
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:

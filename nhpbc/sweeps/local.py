@@ -18,7 +18,7 @@ import os
 import signal
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
@@ -79,7 +79,7 @@ def local_outcomes(
     tasks: Iterable[Any],
     workers: int,
     runner: Callable[[Any], TaskOutcome] = run_task,
-) -> Iterator[tuple[Any, TaskOutcome]]:
+) -> Generator[tuple[Any, TaskOutcome], None, None]:
     """Run ``tasks`` on ``workers`` processes; yield (task, outcome) as runs finish.
 
     Every worker is stopped when the generator ends, is closed or is

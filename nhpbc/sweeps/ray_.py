@@ -14,7 +14,7 @@ worker processes, so each imports nhpbc once.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from typing import Any
 
 from ..exceptions import ConfigurationError
@@ -38,7 +38,7 @@ def ray_outcomes(
     workers: int | None,
     address: str | None = None,
     runner: Callable[[Any], TaskOutcome] = run_task,
-) -> Iterator[tuple[Any, TaskOutcome]]:
+) -> Generator[tuple[Any, TaskOutcome], None, None]:
     """Run ``tasks`` as Ray tasks; yield (task, outcome) as runs finish."""
     ray = require_ray()
     started = False

@@ -18,6 +18,7 @@ import os
 import sys
 import time
 from collections import Counter
+from collections.abc import Generator
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -117,7 +118,8 @@ def run_sweep(
         require_ray()
     spec = load_sweep(source)
     tasks = spec.tasks(keep_trajectories="trajectories" in keep)
-    folder, earlier = (None, [])
+    folder: SweepFolder | None = None
+    earlier: list[dict[str, Any]] = []
     if output is not None:
         folder, earlier = SweepFolder.open(output, spec.describe())
     rows: dict[str, dict[str, Any]] = {row["run_id"]: row for row in earlier}
@@ -126,6 +128,7 @@ def run_sweep(
     skipped = len(tasks) - len(todo)
     bar = _bar(len(todo), spec.name, quiet)
     counts: Counter[str] = Counter()
+    outcomes: Generator[tuple[Any, TaskOutcome], None, None]
     if engine == "ray":
         from .ray_ import ray_outcomes
 
@@ -170,7 +173,13 @@ def run_sweep(
     statuses = [rows[t.run_id]["status"] for t in tasks]
     code = 0 if all(s in ("ok", "failed") for s in statuses) else 1
     result = SweepResult(
-        table, code, dict(Counter(statuses)), len(todo), skipped, folder and folder.path, drawn
+        table,
+        code,
+        dict(Counter(statuses)),
+        len(todo),
+        skipped,
+        None if folder is None else folder.path,
+        drawn,
     )
     if not quiet:
         _report(spec, result, folder)
