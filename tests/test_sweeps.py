@@ -202,6 +202,17 @@ def test_bad_options_exit_2(tmp_path, capsys, options, fragment):
     assert not (tmp_path / "out").exists()
 
 
+def test_engine_ray_without_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    source = _write(tmp_path, _sweep([{"path": "duration", "values": [0.5]}]))
+    code = main(["sweep", str(source), "-o", str(tmp_path / "out"), "--engine", "ray"])
+    err = capsys.readouterr().err
+    assert code == 2 and "ray is not installed" in err and 'pip install -e ".[cluster]"' in err
+    assert "Traceback" not in err and not (tmp_path / "out").exists()
+
+
 # -- the local engine ---------------------------------------------------------------------
 
 
