@@ -241,6 +241,10 @@ def test_local_sweep_rows_files_and_resume(tmp_path, capsys):
         if entry.is_file() and entry.name != ".nhpbc-run.json":
             assert entry.relative_to(out).as_posix() in manifest
     assert (out / "figures" / "metrics.png").is_file()
+    # nhpbc plot redraws them from the table.
+    (out / "figures" / "metrics.png").unlink()
+    assert main(["plot", str(out)]) == 0
+    assert (out / "figures" / "metrics.png").is_file()
     # The same command skips every finished run; one more value runs one more.
     result = run_sweep(source, out, workers=1, figures=False)
     assert (result.ran, result.skipped) == (0, 3)
