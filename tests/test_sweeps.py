@@ -296,10 +296,14 @@ def test_ctrl_c_keeps_the_finished_rows_and_stops_the_workers(tmp_path):
 
     threading.Thread(target=interrupt, daemon=True).start()
     with pytest.raises(KeyboardInterrupt) as caught:
-        run_sweep(data, out, workers=2, runner=sweep_runners.misbehaving)
+        run_sweep(data, out, workers=2, keep=("trajectories",), runner=sweep_runners.misbehaving)
     assert caught.value.saved == str(out)
     table = pd.read_parquet(out / "results.parquet")
     assert list(table["description"]) == ["run"]
+    with np.load(out / "runs" / table["run_id"][0] / "trajectory.npz") as arrays:
+        assert arrays["t"][-1] == pytest.approx(0.5) and arrays["a/q"].shape[1] == 3
+    manifest = json.loads((out / ".nhpbc-run.json").read_text())["files"]
+    assert f"runs/{table['run_id'][0]}/trajectory.npz" in manifest
     assert _no_children()
 
 
