@@ -202,6 +202,28 @@ def test_bad_options_exit_2(tmp_path, capsys, options, fragment):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "files, fragment",
+    [
+        ({"summary.json": "{}"}, "holds an nhpbc run, not a sweep"),
+        ({"sweep.json": json.dumps({"parameters": ["duration"], "metrics": []})},
+         "holds another sweep (its metrics: none)"),
+    ],
+)
+def test_a_folder_of_a_run_or_of_another_sweep_is_refused(tmp_path, capsys, files, fragment):
+    from nhpbc.io.output_dir import write_manifest
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name, text in files.items():
+        (out / name).write_text(text)
+    write_manifest(out, list(files))
+    source = _write(tmp_path, _sweep([{"path": "duration", "values": [0.5]}]))
+    assert main(["sweep", str(source), "-o", str(out), "--quiet"]) == 2
+    assert fragment in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == sorted([".nhpbc-run.json", *files])
+
+
 def test_engine_ray_without_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     import sys
 
