@@ -589,7 +589,7 @@ def _plot(args: argparse.Namespace) -> int:
     from .sweeps.folder import SWEEP_JSON
 
     if (args.outdir / SWEEP_JSON).is_file():
-        from .sweeps.sweep import redraw_sweep_figures
+        from .sweeps.driver import redraw_sweep_figures
 
         folder, written = redraw_sweep_figures(args.outdir, args.format)
         print(f"wrote {len(written)} figures to {folder}/")
