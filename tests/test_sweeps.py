@@ -122,21 +122,18 @@ def test_a_path_that_does_not_resolve_names_it_and_the_fix(path, fragments):
         assert fragment in str(caught.value)
 
 
-@pytest.mark.parametrize("name", ["paper_basin", "paper_basin_coarse", "swap_eta_rate"])
-def test_shipped_sweeps_resolve(name):
-    sweep = load_sweep(ROOT / "sweeps" / f"{name}.yaml")
+def test_shipped_sweeps_resolve_and_the_coarse_basin_is_part_of_the_full_one():
+    ids = {}
     runs = {"paper_basin": 21 * 21 * 8, "paper_basin_coarse": 11 * 11 * 8, "swap_eta_rate": 15}
-    assert len(sweep.tasks()) == runs[name]
-    if name.startswith("paper_basin"):  # stall_escape set explicitly both ways
-        escape = {a["name"]: a["controller"]["stall_escape"] for a in sweep.base["agents"]}
-        assert escape == {"plain": False, "escape": True}
-        assert 4.0 in sweep.parameters[0].domain.values  # the goal x is on the grid
-
-
-def test_the_coarse_basin_is_a_subset_of_the_full_one():
-    coarse = {t.run_id for t in load_sweep(ROOT / "sweeps" / "paper_basin_coarse.yaml").tasks()}
-    full = {t.run_id for t in load_sweep(ROOT / "sweeps" / "paper_basin.yaml").tasks()}
-    assert coarse < full
+    for name, count in runs.items():
+        sweep = load_sweep(ROOT / "sweeps" / f"{name}.yaml")
+        ids[name] = {t.run_id for t in sweep.tasks()}
+        assert len(ids[name]) == count
+        if name.startswith("paper_basin"):  # stall_escape set explicitly both ways
+            escape = {a["name"]: a["controller"]["stall_escape"] for a in sweep.base["agents"]}
+            assert escape == {"plain": False, "escape": True}
+            assert 4.0 in sweep.parameters[0].domain.values  # the goal's x is on the grid
+    assert ids["paper_basin_coarse"] < ids["paper_basin"]
 
 
 # -- bad sweep files through the command line ------------------------------------------
