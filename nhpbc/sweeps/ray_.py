@@ -7,7 +7,8 @@ connects to a running cluster, whose nodes need nhpbc installed and the
 base scenario's files (URDFs) at the same paths. At most one task per CPU
 is in flight, so a task's start is close to its submission, and a task
 that outlives the hard deadline (:func:`~nhpbc.sweeps.local.hard_deadline`)
-is cancelled by force and becomes a ``timeout`` row. Ray reuses its
+plus :data:`START_ALLOWANCE` after its submission (a new Ray worker first
+imports nhpbc) is cancelled by force and becomes a ``timeout`` row. Ray reuses its
 worker processes, so each imports nhpbc once.
 """
 
@@ -20,6 +21,9 @@ from typing import Any
 from ..exceptions import ConfigurationError
 from .local import hard_deadline
 from .task import TaskOutcome, run_task
+
+#: Time a Ray task may take to start (a new worker imports nhpbc) before its hard deadline [s].
+START_ALLOWANCE = 60.0
 
 _INSTALL = 'install the extra: pip install -e ".[cluster]" (or pip install "ray>=2.9")'
 
@@ -64,7 +68,9 @@ def ray_outcomes(
                 task = pending.pop()
                 flight[remote.remote(task)] = (task, time.monotonic())
             deadlines = [
-                t0 + d for task, t0 in flight.values() if (d := hard_deadline(task.timeout))
+                t0 + d + START_ALLOWANCE
+                for task, t0 in flight.values()
+                if (d := hard_deadline(task.timeout)) is not None
             ]
             wait_for = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
             done, _ = ray.wait(list(flight), num_returns=1, timeout=wait_for)
@@ -81,7 +87,7 @@ def ray_outcomes(
             now = time.monotonic()
             for ref, (task, t0) in list(flight.items()):
                 limit = hard_deadline(task.timeout)
-                if limit is not None and now - t0 >= limit:
+                if limit is not None and now - t0 >= limit + START_ALLOWANCE:
                     ray.cancel(ref, force=True)
                     del flight[ref]
                     yield (
