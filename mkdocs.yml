@@ -74,6 +74,7 @@ nav:
       - Extend nhpbc (model, law, design): extending.md
       - Robots from URDF: robots.md
       - Sweeps and basin maps: sweeps.md
+      - Agents as processes (zenoh): distributed.md
   - Gallery: gallery.md
   - Theory: theory.md
   - Known limits: known_limits.md

@@ -1,8 +1,10 @@
-"""Simulate a built scenario and summarise it: the part of ``nhpbc run`` that sweeps reuse.
+"""Simulate a built scenario and summarise it, as one function (each run of a sweep).
 
-:func:`run_scenario` is what ``nhpbc run`` does between loading a scenario
-and writing its folder: a start state already beyond the simulator's bounds
-is a run that diverged at t = 0, the wall-clock limit is enforced by
+:func:`run_scenario` does what ``nhpbc run`` does between loading a scenario
+and writing its folder (``nhpbc.cli._run`` and ``_finish``, which also hold
+the progress bar and keep the team out of the garbage collector's passes): a
+start state already beyond the simulator's bounds is a run that diverged at
+t = 0, the wall-clock limit is enforced by
 :class:`~nhpbc.io.run_guard.RunGuard`, and the result is summarised with the
 scenario's tolerances (:func:`~nhpbc.simulation.analysis.summarize`).
 """

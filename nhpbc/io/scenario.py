@@ -60,6 +60,7 @@ from ..team import (
 from ..team.pcd_cooperative import PcdCooperativeController, axle_point_variable
 from . import limits
 from .avoidance_builder import build_avoidance
+from .collector import collector_paused
 from .schema import (
     AgentSpec,
     CartPendulumControllerSpec,
@@ -131,18 +132,20 @@ def scenario_from_text(
     ``base_dir`` is where relative paths in it (URDF files) start; default
     the current folder.
     """
-    data = read_yaml_mapping(text, source, "a scenario", "name, duration, agents, ...")
+    with collector_paused():  # see nhpbc.io.collector
+        data = read_yaml_mapping(text, source, "a scenario", "name, duration, agents, ...")
     return scenario_from_dict(data, base_dir)
 
 
 def scenario_from_dict(data: dict[str, Any], base_dir: str | Path | None = None) -> Scenario:
     """Validate and build a scenario from a mapping (parsed YAML)."""
     limits.check_numbers(data)
-    try:
-        spec = ScenarioSpec.model_validate(data)
-    except ValidationError as error:
-        raise translate(error) from None
-    return build_scenario(spec, base_dir)
+    with collector_paused():  # see nhpbc.io.collector
+        try:
+            spec = ScenarioSpec.model_validate(data)
+        except ValidationError as error:
+            raise translate(error) from None
+        return build_scenario(spec, base_dir)
 
 
 def build_scenario(spec: ScenarioSpec, base_dir: str | Path | None = None) -> Scenario:
