@@ -284,7 +284,8 @@ def test_hang_crash_and_wall_clock_are_rows(tmp_path, monkeypatch):
 
     from nhpbc.sweeps import local
 
-    monkeypatch.setattr(local, "hard_deadline", lambda timeout: timeout + 1.0)
+    # Past the in-run guard (1 s after the build), short of the default 5 s grace.
+    monkeypatch.setattr(local, "hard_deadline", lambda timeout: timeout + 4.0)
     data = _sweep([{"path": "description", "values": ["hang", "crash", "slow"]}], timeout=1.0)
     data["base"]["duration"] = 1000.0
     data["base"]["integrator"] = {"rtol": 1e-12, "atol": 1e-14}
