@@ -340,9 +340,16 @@ def test_python_api_and_the_ray_engine_give_the_same_rows(tmp_path, monkeypatch)
     pytest.importorskip("ray", reason="ray is not installed (pip install -e '.[cluster]')")
     import ray
 
+    def too_long(signum, frame):
+        raise TimeoutError("the Ray sweep took more than 300 s")
+
+    previous = signal.signal(signal.SIGALRM, too_long)  # bounded time, without a plugin
+    signal.alarm(300)
     try:
         result = run_sweep(data, tmp_path / "out", engine="ray", workers=1, figures=False)
     finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
         if ray.is_initialized():
             ray.shutdown()
     assert not ray.is_initialized()
