@@ -74,6 +74,7 @@ EXPLAINED_IN = {
     "GoalSpec": "type-pcd_ida_pbc-the-proposed-law",
     "BranchSwitchSpec": "type-pcd_ida_pbc-the-proposed-law",
     "StallEscapeSpec": "type-pcd_ida_pbc-the-proposed-law",
+    "LimitsSpec": "models",
     "PbscControllerSpec": "type-pbsc-baseline-a-reconstruction",
     "PbscGoalSpec": "type-pbsc-baseline-a-reconstruction",
     "PbscSwitchingSpec": "type-pbsc-baseline-a-reconstruction",
@@ -92,7 +93,11 @@ EXPLAINED_IN = {
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
-    "NetworkSpec": "network-messages-between-agents",
+    "NetworkSpec": "network-delays-loss-failures",
+    "EdgeNetworkSpec": "network-delays-loss-failures",
+    "LinkNetworkSpec": "network-delays-loss-failures",
+    "AgentFailureSpec": "network-delays-loss-failures",
+    "EdgeFailureSpec": "network-delays-loss-failures",
 }
 
 

@@ -36,6 +36,10 @@ def scenario_copy(folder: Path, name: str, duration: float, extra: str = "") -> 
         flags=re.MULTILINE,
     )
     text = text.replace("../urdf/", f"{ROOT}/urdf/")
+    if re.search(r"^graph:", text, flags=re.MULTILINE):
+        # nhpbc launch does not make the one-hop law's second exchange (yet).
+        frozen = "graph:\n  wheeled_law: neighbours_frozen\n"
+        text = re.sub(r"^graph:\n", frozen, text, count=1, flags=re.MULTILINE)
     path = folder / f"{name}.yaml"
     path.write_text(text, encoding="utf-8")
     return path

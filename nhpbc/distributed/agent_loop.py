@@ -105,10 +105,11 @@ class Part:
 
 
 def check_distributable(scenario: Any) -> None:
-    """Refuse a scenario that cannot run as separate processes (no control rate).
+    """Refuse a scenario that cannot run as separate processes.
 
     Raises:
-        ConfigurationError: naming ``control_rate``.
+        ConfigurationError: naming ``control_rate`` (a continuous run) or
+            ``graph.wheeled_law`` (wheeled members under the one-hop law).
     """
     if scenario.options.control_rate is None:
         raise ConfigurationError(
@@ -116,6 +117,16 @@ def check_distributable(scenario: Any) -> None:
             "agents in separate processes exchange messages at control samples, "
             "but this scenario is continuous (control_rate: null)",
             "set control_rate, e.g. control_rate: 100",
+        )
+    one_hop = [a.name for a in scenario.agents if getattr(a.controller, "one_hop", False)]
+    if one_hop:
+        raise ConfigurationError(
+            "graph.wheeled_law",
+            f"wheeled members {one_hop} use the one-hop team law, whose steering vector b "
+            "depends on the neighbours' z of the same sample: it needs a second exchange per "
+            "sample, which nhpbc launch does not make yet",
+            "set graph.wheeled_law: neighbours_frozen to launch this team (the earlier law, "
+            "not passive: docs/theory.md §9.6)",
         )
 
 
@@ -475,12 +486,13 @@ def run_agents(
             for j, guard, before, after in made:
                 segments[g][j] += 1
                 events.append(SwitchEvent(float(t), group.agents[j].name, guard, before, after))
-        taus = [
-            group.inputs(state, modes[g], views[g], t)
+        applied = [
+            group.applied_inputs(state, modes[g], views[g], t)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
+        taus = [a.tau for a in applied]
         if logged:
-            recorder.record(t, states, taus, modes, segments, z)
+            recorder.record(t, states, taus, modes, segments, z, [a.bound for a in applied])
             if on_sample is not None:
                 on_sample(t)
         if step == steps:

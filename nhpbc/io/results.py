@@ -36,6 +36,8 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays[f"{name}/matching_residual"] = log.matching_residual
         if log.z is not None:
             arrays[f"{name}/z"] = log.z
+        if log.saturated is not None:
+            arrays[f"{name}/saturated"] = log.saturated
     if result.avoidance is not None:
         arrays["avoidance/min_distance"] = result.avoidance.min_distance
         arrays["avoidance/safety_margin"] = np.array(result.avoidance.safety_margin)
@@ -46,6 +48,19 @@ def trajectory_arrays(result: SimulationResult) -> dict[str, np.ndarray]:
         arrays["team/coupling"] = result.team.coupling
         for key, errors in result.team.edge_errors.items():
             arrays[f"edges/{key}"] = errors
+    network = result.network
+    if network is not None:
+        # Per link: the z its receiver held, whether it used the edge, the age
+        # of what it held, and the messages sent and lost so far.
+        for k, link in enumerate(network.links):
+            base = f"network/{link.edge}/{link.direction}"
+            arrays[f"{base}/z_seen"] = network.seen[:, k]
+            arrays[f"{base}/active"] = network.active[:, k]
+            arrays[f"{base}/age"] = network.age[:, k]
+            arrays[f"{base}/sent"] = network.sent[:, k]
+            arrays[f"{base}/lost"] = network.lost[:, k]
+        if network.energy is not None:
+            arrays["network/channel_energy"] = network.energy
     return arrays
 
 

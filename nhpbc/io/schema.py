@@ -11,7 +11,7 @@ finite (:mod:`nhpbc.io.limits`) are the fields' bounds here.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
@@ -44,7 +44,36 @@ class _Strict(BaseModel):
 # -- models ------------------------------------------------------------------
 
 
-class DifferentialDriveSpec(_Strict):
+class LimitsSpec(_Strict):
+    """Actuator limits, one entry per input (a scalar: the same for every input).
+
+    A key left out (null) takes the URDF's value where the model is built
+    from URDF and declares it (``<limit effort velocity>`` of the actuated
+    joints), and is no limit otherwise.
+    """
+
+    effort: float | list[float] | None = Field(
+        None, description="|τ_i| ≤ effort_i [N m or N] (null: the URDF's, or none)"
+    )
+    velocity: float | list[float] | None = Field(
+        None,
+        description="limit on the actuator's rate (F̃ᵀν)_i [rad/s or m/s], enforced by "
+        "derating the motoring torque (null: the URDF's, or none); needs an effort limit",
+    )
+    knee: float = Field(
+        0.9, gt=0, lt=1, description="fraction of the velocity limit where derating starts"
+    )
+
+
+class _LimitedModel(_Strict):
+    limits: LimitsSpec | bool = Field(
+        True,
+        description="actuator limits: true = the URDF's if it declares them (none otherwise), "
+        "false = none (the law's τ applied as it is), or a mapping of effort/velocity",
+    )
+
+
+class DifferentialDriveSpec(_LimitedModel):
     """A differential-drive robot (docs/theory.md §3); inputs are wheel torques."""
 
     type: Literal["differential_drive"]
@@ -58,7 +87,7 @@ class DifferentialDriveSpec(_Strict):
     half_track: float = Field(0.2, description="half the wheel separation b [m]")
 
 
-class KnifeEdgeSpec(_Strict):
+class KnifeEdgeSpec(_LimitedModel):
     """A knife edge (docs/theory.md §3); inputs are the blade force and the steering torque."""
 
     type: Literal["knife_edge"]
@@ -75,7 +104,7 @@ class WorldSpec(_Strict):
     yaw: float = Field(0.0, description="rotation about the world z axis [rad]")
 
 
-class UrdfModelSpec(_Strict):
+class UrdfModelSpec(_LimitedModel):
     """A fully actuated fixed-base robot from URDF (Pinocchio)."""
 
     type: Literal["urdf"]
@@ -119,7 +148,7 @@ class WheeledOverridesSpec(_Strict):
     half_track: float | None = Field(None, gt=0)
 
 
-class PvtolSpec(_Strict):
+class PvtolSpec(_LimitedModel):
     """The normalised PVTOL aircraft (THEORY §7); its URDF is for display only."""
 
     type: Literal["pvtol"]
@@ -127,7 +156,7 @@ class PvtolSpec(_Strict):
     epsilon: float = Field(0.1, gt=0, description="coupling ε (scaled units)")
 
 
-class CartPendulumSpec(_Strict):
+class CartPendulumSpec(_LimitedModel):
     """The feedback-linearised cart–pendulum (THEORY §10); urdf/cart_pendulum for display."""
 
     type: Literal["cart_pendulum"]
@@ -135,7 +164,7 @@ class CartPendulumSpec(_Strict):
     gravity: float = Field(9.81, gt=0)
 
 
-class PointMassSpec(_Strict):
+class PointMassSpec(_LimitedModel):
     """A point mass in R^dim with a force on every axis (a team leader)."""
 
     type: Literal["point_mass"]
@@ -143,7 +172,7 @@ class PointMassSpec(_Strict):
     dim: int = Field(1, ge=1, le=limits.MAX_DIM, description="number of axes")
 
 
-class UrdfWheeledSpec(_Strict):
+class UrdfWheeledSpec(_LimitedModel):
     """A wheeled base from URDF: inertia from Pinocchio, constraints declared here."""
 
     type: Literal["urdf_wheeled"]
@@ -204,14 +233,31 @@ class BranchSwitchSpec(_Strict):
 
 
 class StallEscapeSpec(_Strict):
-    """The re-aim remedy for the spurious equilibria of the paper's potential."""
+    """The re-aim remedy for the spurious equilibria of the paper's potential.
 
-    velocity_threshold: float = 1e-3
-    abeam_threshold: float = 0.05
-    aligned_threshold: float = 0.999
-    rate_threshold: float = 0.05
-    min_distance: float = 0.02
-    weight: Gain = 1.0
+    Its stall test follows the run's tolerances unless set here: a rest
+    counts as a stall when ‖ν‖ < ``velocity_threshold`` (default
+    ``tolerances.rest_speed``) and ‖s - s*‖ > ``min_distance`` (default half
+    of ``tolerances.position``, and never at or above it).
+    """
+
+    velocity_threshold: float | None = Field(
+        None, gt=0, description="‖ν‖ below which the robot is at rest (null: tolerances.rest_speed)"
+    )
+    abeam_threshold: float = Field(
+        0.05, gt=0, description="|cos| between heading and g below which the robot is abeam"
+    )
+    aligned_threshold: float = Field(0.999, description="|cos| above which re-aiming may end")
+    rate_threshold: float = Field(
+        0.05, gt=0, description="‖ṙ‖ below which re-aiming may end [rad/s]"
+    )
+    min_distance: float | None = Field(
+        None,
+        gt=0,
+        description="‖s - s*‖ above which a rest is a stall [m] "
+        "(null: half of tolerances.position; must be below it)",
+    )
+    weight: Gain = Field(1.0, description="Q_a of the re-aim potential [p, p]")
 
 
 class PcdControllerSpec(DampingMixin):
@@ -231,7 +277,11 @@ class PcdControllerSpec(DampingMixin):
     J_s: Gain | None = None
     J_r: Gain | None = None
     switch: BranchSwitchSpec = Field(default_factory=BranchSwitchSpec)
-    stall_escape: StallEscapeSpec | bool = False
+    stall_escape: StallEscapeSpec | bool = Field(
+        True,
+        description="re-aim at a stall abeam of the goal (true: default settings; "
+        "false: the paper's law as published)",
+    )
 
 
 class PbscSwitchingSpec(_Strict):
@@ -424,6 +474,66 @@ class TolerancesSpec(_Strict):
     )
 
 
+_DELAY = (
+    "delay [s]: a number (constant), {uniform: [lo, hi]} (independent per message) or "
+    "{random_walk: {start, step, min, max}}"
+)
+_LOSS = (
+    "loss: a probability per message in [0, 1), or {burst: {p_enter, p_leave}} (Gilbert–Elliott)"
+)
+
+
+class LinkNetworkSpec(_Strict):
+    """Settings of one direction of an edge (overrides the edge's and the section's)."""
+
+    rate: float | None = Field(None, description="send rate [Hz]")
+    delay: float | dict[str, Any] | None = Field(None, description=_DELAY)
+    loss: float | dict[str, Any] | None = Field(None, description=_LOSS)
+    impedance: float | None = Field(None, description="wave impedance b of the scattering channel")
+    timeout: float | None = Field(None, description="silence after which the edge is dropped [s]")
+
+
+class EdgeNetworkSpec(LinkNetworkSpec):
+    """An edge's network settings; ``tail_to_head`` / ``head_to_tail`` for one direction."""
+
+    channel: Literal["direct", "scattering"] | None = Field(None, description="channel of the edge")
+    tail_to_head: LinkNetworkSpec | None = None
+    head_to_tail: LinkNetworkSpec | None = None
+
+
+class AgentFailureSpec(_Strict):
+    """An agent's radio fails: it sends and receives nothing from ``at`` on."""
+
+    agent: str
+    at: float = Field(description="time of the failure [s]")
+
+
+class EdgeFailureSpec(_Strict):
+    """An edge loses every message sent in [at, until) (both directions)."""
+
+    edge: list[str] = Field(description="[A, B]: the edge's two agents")
+    at: float = Field(description="start of the outage [s]")
+    until: float | None = Field(None, description="end of the outage [s] (null: never)")
+
+
+class NetworkSpec(_Strict):
+    """Delays, loss, failures and the channel between team agents (docs/teams.md)."""
+
+    rate: float | None = Field(None, description="send rate [Hz] (default: the control rate)")
+    delay: float | dict[str, Any] = Field(0.0, description=_DELAY)
+    loss: float | dict[str, Any] = Field(0.0, description=_LOSS)
+    channel: Literal["direct", "scattering"] = Field(
+        "direct",
+        description="direct: the receiver holds the newest z; scattering: wave variables",
+    )
+    impedance: float = Field(1.0, description="wave impedance b > 0 of the scattering channel")
+    failures: list[AgentFailureSpec | EdgeFailureSpec] = Field(default_factory=list)
+    timeout: float | None = Field(
+        1.0, description="silence after which a receiver drops the edge [s] (null: never)"
+    )
+    seed: int = Field(0, description="seed of every random draw of the network")
+
+
 class EdgeSpec(_Strict):
     """An undirected edge: z_head - z_tail → offset, with weight W."""
 
@@ -431,6 +541,9 @@ class EdgeSpec(_Strict):
     head: str
     weight: Gain = Field(1.0, description="W [ℓ, ℓ] (scalar = multiple of I)")
     offset: float | list[float] = Field(0.0, description="r [ℓ] (scalar = same on every axis)")
+    network: EdgeNetworkSpec | None = Field(
+        None, description="this edge's network settings (override the network section)"
+    )
 
 
 class TopologySpec(_Strict):
@@ -461,6 +574,13 @@ class GraphSpec(_Strict):
     )
     require_connected: bool = Field(
         True, description="refuse a disconnected graph (false: separate groups, e.g. pairs)"
+    )
+    wheeled_law: Literal["one_hop", "neighbours_frozen"] = Field(
+        "one_hop",
+        description=(
+            "team law of wheeled members: one_hop (each sends its steering vector with z; "
+            "Σ H_d + V_c never rises) or neighbours_frozen (the earlier law, not passive)"
+        ),
     )
 
 
@@ -549,22 +669,6 @@ class AvoidanceSpec(_Strict):
     )
 
 
-class NetworkSpec(_Strict):
-    """What the agents' messages go through; here only when a neighbour counts as silent.
-
-    Kept small on purpose: the simulated network (delays, loss, failures)
-    extends this section; ``nhpbc launch`` reads ``timeout``.
-    """
-
-    timeout: float = Field(
-        1.0,
-        gt=0,
-        le=limits.MAX_DURATION,
-        description="seconds without a new message after which a neighbour is silent and "
-        "its edges are dropped (wall clock in nhpbc launch)",
-    )
-
-
 class ScenarioSpec(_Strict):
     """A scenario file."""
 
@@ -592,7 +696,9 @@ class ScenarioSpec(_Strict):
         None, description="inter-agent collision avoidance (APF on FCL distances)"
     )
     network: NetworkSpec | None = Field(
-        None, description="the agents' messages: silence timeout (nhpbc launch)"
+        None,
+        description="delays, loss and failures between team agents (sampled runs); "
+        "nhpbc launch reads its timeout",
     )
 
     @field_validator("name")

@@ -31,6 +31,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..linalg import mtv
+from ..models.actuator_limits import KNEE, Saturated, saturate
+
 Array = npt.NDArray[np.float64]
 
 
@@ -66,6 +69,17 @@ class AgentGroup(ABC):
         # Gather/scatter indices into the team vector: q, then p̃, per member.
         self.index_q = start + np.arange(self.n)
         self.index_p = start + self.n + np.arange(self.r)
+        # Actuator limits of the members [N, m] (inf: none), applied by saturate.
+        limits = [getattr(agent, "limits", None) for agent in self.agents]
+        none = np.full(self.m, np.inf)
+        self.effort = np.array([none if lim is None else lim.effort for lim in limits])
+        self.velocity = np.array([none if lim is None else lim.velocity for lim in limits])
+        self.knee = np.array([[KNEE if lim is None else lim.knee] for lim in limits])
+        self.limited = any(lim is not None for lim in limits)
+
+    def effort_limited(self, j: int) -> bool:
+        """Member ``j`` has actuator limits (its log gets a saturation column)."""
+        return bool(np.any(np.isfinite(self.effort[j])))
 
     @property
     def names(self) -> list[str]:
@@ -97,6 +111,30 @@ class AgentGroup(ABC):
     def dynamics(self, state: Any, tau: Array) -> tuple[Array, Array]:
         """(q̇ [N, n], ṗ̃ [N, r]) under the inputs ``tau`` [N, m]."""
 
+    def actuator_speeds(self, state: Any) -> Array:
+        """Y = F̃ᵀ ν of every member [N, m]: the rates of the actuated joints."""
+        _, nu = self.velocities(state)
+        F_t = np.broadcast_to(state.F_t, (len(self), self.r, self.m))  # F̃ may be constant
+        return mtv(F_t, nu)  # type: ignore[no-any-return]
+
+    def saturate(self, state: Any, tau: Array) -> Saturated:
+        """What the members' actuators deliver for the commanded ``tau`` [N, m].
+
+        Every member's τ is clipped to its speed-dependent interval
+        (:mod:`nhpbc.models.actuator_limits`), all members at once; members
+        without limits keep their τ.
+        """
+        if not self.limited:
+            return Saturated(tau, np.zeros(len(self), dtype=bool))
+        y = self.actuator_speeds(state)
+        return saturate(tau, y, self.effort, self.velocity, self.knee)
+
+    def applied_inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Saturated:
+        """The law's τ [N, m] (:meth:`inputs`) as the actuators deliver it (:meth:`saturate`)."""
+        return self.saturate(state, np.asarray(self.inputs(state, modes, z, t, b), dtype=float))
+
     def attach_avoidance(self, avoidance: Any) -> None:
         """Read the sensed repulsion; by default no member may react (they stay obstacles).
 
@@ -125,7 +163,9 @@ class AgentGroup(ABC):
         return None
 
     @abstractmethod
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [N, m] of every member.
 
         Args:
@@ -134,7 +174,23 @@ class AgentGroup(ABC):
             z: every team agent's z [N_team, ℓ] (rows of agents without one
                 are NaN); a member reads only its neighbours' rows.
             t: time [s].
+            b: every team agent's steering vector [N_team, ℓ] (zero rows for
+                agents that send none; None: nobody sends one), sent with z
+                (:meth:`steering`); a member reads only its neighbours' rows.
         """
+
+    def attach_network(self, network: Any) -> None:
+        """Read the neighbours' messages from a simulated network (team members only)."""
+        if self.cooperative:
+            raise NotImplementedError(f"{type(self).__name__} cannot read a network")
+
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """The members' steering vectors b = Ψ_sᵀ A_s Q_r v_ω [N, ℓ], sent with z.
+
+        None when no member sends one (only wheeled members under the one-hop
+        law do, docs/theory.md §9.6).
+        """
+        return None
 
     # -- modes -----------------------------------------------------------------
 
@@ -229,17 +285,84 @@ class NetworkArrays:
                 self.leader_target[i] = coupling.leader.target
             self.stiffness[i] = coupling.stiffness()
         self.any_leader = bool(np.any(self.has_leader))
+        self.receivers = [index[c.agent] for c in couplings]
+        self.net: Any = None
+        self.link: npt.NDArray[np.int64] | None = None
+        self._cache: tuple[int, Array, Array] | None = None
 
-    def compute(self, z_own: Array, z_team: Array) -> Array:
-        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ]."""
+    def attach(self, network: Any) -> None:
+        """Read the neighbours' z from what ``network`` delivered, not from the team's z.
+
+        A member then sums only the links its receiver holds as active (a
+        silent neighbour's edge is dropped, docs/teams.md); the network's
+        ``held`` rows carry z, then the steering vector b when the law sends one.
+        """
+        self.net = network
+        self.link = network.link_table(self.receivers, self.source)
+
+    def _gathered(self) -> tuple[Array, Array]:
+        """(held values [N, D, width] with inactive slots zero, active as 0/1 [N, D, 1]).
+
+        Gathered once per delivery (the network's ``version``) and shared by
+        every call of the step (steering, guards, inputs, energies). A
+        scattering link contributes its spring instead: 2 (x - z) in the z
+        columns, with active 0 (docs/theory.md §9.7).
+        """
+        net = self.net
+        if self._cache is None or self._cache[0] != net.version:
+            assert self.link is not None
+            ok = self.link >= 0
+            safe = np.where(ok, self.link, 0)
+            live = ok & net.active[safe]
+            held = net.held[safe] * live[..., None]
+            scattering = net.scattering
+            if scattering is not None:
+                wave = ok & scattering.mask[safe]
+                live = live & ~wave
+                held = np.where(wave[..., None], 0.0, held)
+                held[..., : self.dim] += np.where(wave[..., None], scattering.force[safe], 0.0)
+            self._cache = (net.version, held, live[..., None].astype(float))
+        return self._cache[1], self._cache[2]
+
+    def compute(self, z_own: Array, z_team: Array | None) -> Array:
+        """U [N, ℓ] from the members' z [N, ℓ] and the team's z [N_team, ℓ] (or the network's)."""
         u = np.zeros_like(z_own)
+        if self.net is not None:
+            held, active = self._gathered()
         for j in range(self.source.shape[1]):
-            error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
+            if self.net is not None:
+                error = held[:, j, : self.dim] + active[:, j] * (self.offset[:, j] - z_own)
+            else:
+                assert z_team is not None
+                error = z_team[self.source[:, j]] - z_own + self.offset[:, j]
             u = u + np.einsum("nab,nb->na", self.weight[:, j], error)
         if self.any_leader:
             pull = np.einsum("nab,nb->na", self.leader_gain, self.leader_target - z_own)
             u = np.where(self.has_leader[:, None], u + pull, u)
         return u
+
+    def pull(self, b_team: Array | None) -> Array | None:
+        """Σ_j W_ij b_j [N, ℓ] from the team's steering vectors b [N_team, ℓ] (neighbours' rows).
+
+        With a network attached, b_j is what the receiver holds from j (after
+        z in the message); None when nobody sends one.
+        """
+        if self.net is not None:
+            if self.net.width < 2 * self.dim:
+                return None
+        elif b_team is None:
+            return None
+        if self.net is not None:
+            held, _ = self._gathered()
+        pull = np.zeros((self.source.shape[0], self.dim))
+        for j in range(self.source.shape[1]):
+            if self.net is not None:
+                b = held[:, j, self.dim : 2 * self.dim]
+            else:
+                assert b_team is not None
+                b = b_team[self.source[:, j]]
+            pull = pull + np.einsum("nab,nb->na", self.weight[:, j], b)
+        return pull
 
 
 #: Largest number of mode changes accepted at one instant (guards that keep
@@ -276,6 +399,23 @@ class PerAgentGroup(AgentGroup):
         self._q = self.index_q[0]
         self._p = self.index_p[0]
         self.guard_names = tuple(agent.controller.guard_names)
+        self._index = index
+        # With a simulated network: the member's coupling as arrays, read from the links.
+        self._arrays: NetworkArrays | None = None
+        self._u: Array | None = None
+
+    def attach_network(self, network: Any) -> None:
+        """Read the neighbours' messages from ``network`` (through the team law's array API)."""
+        if not self.cooperative:
+            return
+        dim = network.dim
+        self._arrays = NetworkArrays([self.controller.coupling], self._index, dim)
+        self._arrays.attach(network)
+
+    def _received_input(self, state: Any, z: Array | None) -> Array:
+        assert self._arrays is not None
+        own = self.controller.compute_cooperative_variable(state.q)[None, :]
+        return self._arrays.compute(own, None)[0]  # type: ignore[no-any-return]
 
     def evaluate(self, x: Array) -> Any:
         """The agent's reduced state."""
@@ -310,16 +450,46 @@ class PerAgentGroup(AgentGroup):
             return None
         return self.controller.compute_cooperative_variable(state.q)[None, :]
 
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """[1, ℓ]: the controller's steering vector (None if it sends none)."""
+        send = getattr(self.controller, "compute_steering", None)
+        if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
+            return None
+        if self._arrays is not None:
+            u = self._received_input(state, z)
+            b = self.controller.compute_team_steering(state, modes[0], u)
+            return np.asarray(b, dtype=float)[None, :]
+        return np.asarray(send(state, modes[0], self.neighbour_z(z)), dtype=float)[None, :]
+
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [1, m] from the controller."""
+        if self._arrays is not None:
+            self._u = self._received_input(state, z)
+            pull = self._arrays.pull(None)
+            tau = self.controller.compute_team_input(
+                state, modes[0], self._u, None if pull is None else pull[0]
+            )
+            return np.asarray(tau, dtype=float)[None, :]
         if self.cooperative:
-            tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+            if b is None:
+                tau = self.controller.compute_input(state, modes[0], self.neighbour_z(z))
+            else:
+                steering = {name: b[j] for name, j in self._neighbours}
+                tau = self.controller.compute_input(
+                    state, modes[0], self.neighbour_z(z), neighbour_steering=steering
+                )
         else:
             tau = self.controller.compute_input(state, modes[0])
         return np.asarray(tau, dtype=float)[None, :]
 
     def _guards(self, t: float, state: Any, mode: Any, z: Array | None) -> Array:
         """The controller's guards (a team member's also see its neighbours' z)."""
+        if self._arrays is not None:
+            return self.controller.compute_team_guards(
+                t, state, mode, self._received_input(state, z)
+            )
         if self.cooperative:
             return self.controller.compute_guards(t, state, mode, self.neighbour_z(z))
         return self.controller.compute_guards(t, state, mode)
@@ -371,6 +541,9 @@ class PerAgentGroup(AgentGroup):
 
     def energies(self, state: Any, modes: Any) -> tuple[Array, Array]:
         """([H_d], [V_d])."""
+        if self._arrays is not None and self._u is not None:
+            energy = self.controller.compute_team_energy(state, modes[0], self._u)
+            return np.array([energy.H_d]), np.array([energy.V_d])
         energy = self.controller.compute_energy(state, modes[0])
         return np.array([energy.H_d]), np.array([energy.V_d])
 
@@ -436,6 +609,7 @@ class FamilyGroup(AgentGroup):
         )
         self.guard_names = tuple(self.agents[0].controller.guard_names)
         self._u: Array | None = None
+        self._pull: Array | None = None
 
     def attach_avoidance(self, avoidance: Any) -> None:
         """Nothing to do: a member's law reads its sensed repulsion itself.
@@ -467,15 +641,33 @@ class FamilyGroup(AgentGroup):
             return None
         return self.controller.compute_cooperative_variable(state.q)  # type: ignore[no-any-return]
 
-    def _network_input(self, state: Any, z: Array | None) -> Array:
-        assert self.network is not None and z is not None
-        return self.network.compute(z[self.members], z)
+    def attach_network(self, network: Any) -> None:
+        """The members read their neighbours' z (and b) from ``network``'s held messages."""
+        if self.network is not None:
+            self.network.attach(network)
 
-    def inputs(self, state: Any, modes: Any, z: Array | None, t: float) -> Array:
+    def _network_input(self, state: Any, z: Array | None) -> Array:
+        assert self.network is not None
+        if z is not None:
+            return self.network.compute(z[self.members], z)
+        return self.network.compute(self.controller.compute_cooperative_variable(state.q), None)
+
+    def steering(self, state: Any, modes: Any, z: Array | None) -> Array | None:
+        """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
+        send = getattr(self.controller, "compute_team_steering", None)
+        if not self.cooperative or send is None or not getattr(self.controller, "one_hop", False):
+            return None
+        return send(state, modes, self._network_input(state, z))  # type: ignore[no-any-return]
+
+    def inputs(
+        self, state: Any, modes: Any, z: Array | None, t: float, b: Array | None = None
+    ) -> Array:
         """τ [N, m] from the law (team members: with their network input)."""
         if self.cooperative:
+            assert self.network is not None
             self._u = self._network_input(state, z)
-            return self.controller.compute_team_input(state, modes, self._u)  # type: ignore[no-any-return]
+            self._pull = self.network.pull(b)
+            return self.controller.compute_team_input(state, modes, self._u, self._pull)  # type: ignore[no-any-return]
         return self.controller.compute_input(state, modes)  # type: ignore[no-any-return]
 
     def guards(self, t: float, state: Any, modes: Any, z: Array | None) -> Array:

@@ -26,8 +26,29 @@ Array = npt.NDArray[np.float64]
 class Recorder:
     """Preallocated logs of a run, one block of arrays per group: the one log writer."""
 
-    def __init__(self, team: Team, groups: list[AgentGroup], rows: int) -> None:
+    def __init__(
+        self, team: Team, groups: list[AgentGroup], rows: int, network: Any = None
+    ) -> None:
         self.team = team
+        self.network = network
+        self.direct_edges: Array | None = None  # 0/1 per edge with scattering edges
+        if network is not None:
+            links = len(network.links)
+            self.net_seen = np.full((rows, links, network.dim), np.nan)
+            self.net_active = np.zeros((rows, links), dtype=bool)
+            self.net_age = np.full((rows, links), np.nan)
+            self.net_lost = np.zeros((rows, links), dtype=np.int64)
+            self.net_sent = np.zeros((rows, links), dtype=np.int64)
+            self.net_energy = np.zeros(rows)
+            if network.scattering is not None and team.graph is not None:
+                scattering_edges = {
+                    link.edge
+                    for link, flag in zip(network.links, network.scattering.mask, strict=True)
+                    if flag
+                }
+                self.direct_edges = np.array(
+                    [0.0 if edge.key in scattering_edges else 1.0 for edge in team.graph.edges]
+                )
         self.groups = groups
         self.rows = rows
         self.row = 0
@@ -50,6 +71,7 @@ class Recorder:
                     "residual": np.empty((rows, count)),
                     "matching": np.empty((rows, count)),
                     "z": np.empty((rows, count, dim)) if group.cooperative and dim else None,
+                    "saturated": np.zeros((rows, count), dtype=bool),
                 }
             )
         graph = team.graph
@@ -74,15 +96,22 @@ class Recorder:
         modes: list[Any],
         segments: list[npt.NDArray[np.int64]],
         z: Array | None,
+        bound: list[Any] | None = None,
     ) -> None:
-        """Write one log sample (τ as applied; energies after the law at this state)."""
+        """Write one log sample (τ as applied; energies after the law at this state).
+
+        ``bound``: per group, which members' actuators limited their τ [N].
+        """
         row = self.row
         self.t[row] = t
-        for group, block, state, tau, mode, segment in zip(
-            self.groups, self.blocks, states, taus, modes, segments, strict=True
+        bound = bound if bound is not None else [None] * len(self.groups)
+        for group, block, state, tau, mode, segment, limited in zip(
+            self.groups, self.blocks, states, taus, modes, segments, bound, strict=True
         ):
             if state is None:
                 continue  # written by record_rows
+            if limited is not None:
+                block["saturated"][row] = limited
             block["q"][row] = group.positions(state)
             qdot, nu = group.velocities(state)
             block["nu"][row] = nu
@@ -100,7 +129,20 @@ class Recorder:
                 assert z is not None
                 block["z"][row] = z[group.members]
         if self.edges is not None and z is not None:
-            self.coupling[row], self.edge_errors[row] = coupling_of(self.edges, z)
+            self.coupling[row], self.edge_errors[row] = coupling_of(
+                self.edges, z, self.network, self.direct_edges
+            )
+        network = self.network
+        if network is not None:
+            seen = np.where(
+                (network.held_seq >= 0)[:, None], network.held[:, : network.dim], np.nan
+            )
+            self.net_seen[row] = seen
+            self.net_active[row] = network.active
+            self.net_age[row] = network.age(t)
+            self.net_lost[row] = network.counts.lost
+            self.net_sent[row] = network.counts.sent
+            self.net_energy[row] = network.stored_energy()
         avoidance = self.team.avoidance
         if avoidance is not None:
             for c in avoidance.contacts:
@@ -138,6 +180,9 @@ class Recorder:
                     block["residual"][:rows, j],
                     block["matching"][:rows, j],
                     None if block["z"] is None else block["z"][:rows, j],
+                    np.array(block["saturated"][:rows, j], dtype=bool)
+                    if group.effort_limited(j)
+                    else None,
                 )
         # Team order; a distributed run's process logs only the agents it steps.
         logs = {agent.name: logs[agent.name] for agent in team.agents if agent.name in logs}
@@ -150,18 +195,23 @@ class Recorder:
                 logs,
                 coupling,
                 {edge.key: self.edge_errors[:rows, k] for k, edge in enumerate(graph.edges)},
+                None if self.network is None else self.net_energy[:rows],
             )
         avoidance_entry = None
         if team.avoidance is not None:
             avoidance_entry = avoidance_log(
                 team, self.min_distance[:rows], {k: v[:rows] for k, v in self.pair_logs.items()}
             )
+        network_entry = None
+        if self.network is not None:
+            network_entry = network_log(self.network, self.team.network_plan, self, rows)
         return SimulationResult(
             t=self.t[:rows].copy(),
             agents=logs,
             events=events,
             team=team_entry,
             avoidance=avoidance_entry,
+            network=network_entry,
         )
 
 
@@ -178,21 +228,56 @@ def edge_arrays(graph: Any, index: dict[str, int], dim: int) -> tuple[Any, ...]:
     )
 
 
-def coupling_of(edges: tuple[Any, ...], z: Array) -> tuple[float, Array]:
-    """(V_c, edge errors [E]) at the team's z [N, ℓ], from :func:`edge_arrays`."""
+def coupling_of(
+    edges: tuple[Any, ...], z: Array, network: Any = None, direct: Array | None = None
+) -> tuple[float, Array]:
+    """(V_c, edge errors [E]) at the team's z [N, ℓ], from :func:`edge_arrays`.
+
+    With a simulated ``network`` whose scattering edges store their energy in
+    their two springs (and the line, logged apart), V_c sums the ``direct``
+    edges [E] (0/1) and the springs.
+    """
     tails, heads, W, offsets, leaders, gains, targets = edges
     e = z[heads] - z[tails] - offsets
-    value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    waves = None if network is None else network.scattering
+    if waves is None:
+        value = 0.5 * float(np.einsum("ea,eab,eb->", e, W, e))
+    else:
+        value = 0.5 * float(np.einsum("ea,eab,eb,e->", e, W, e, direct))
+        value += waves.spring_energy(np.nan_to_num(z), network)
     if leaders.size:
         el = z[leaders] - targets
         value += 0.5 * float(np.einsum("ea,eab,eb->", el, gains, el))
     return value, np.linalg.norm(e, axis=1)
 
 
+def network_log(network: Any, plan: Any, recorder: Recorder, rows: int) -> Any:
+    """The run's :class:`~nhpbc.network.simulated.NetworkLog`."""
+    from ..network.simulated import NetworkLog
+
+    return NetworkLog(
+        links=list(network.links),
+        seen=recorder.net_seen[:rows],
+        active=recorder.net_active[:rows],
+        age=recorder.net_age[:rows],
+        lost=recorder.net_lost[:rows],
+        sent=recorder.net_sent[:rows],
+        counts=network.counts,
+        channel=list(plan.channels),
+        energy=recorder.net_energy[:rows],
+        failed_at=dict(plan.agent_failures),
+        guarantee=plan.guarantee,
+    )
+
+
 def team_log(
-    team: Team, logs: dict[str, AgentLog], coupling: Array, edge_logs: dict[str, Array]
+    team: Team,
+    logs: dict[str, AgentLog],
+    coupling: Array,
+    edge_logs: dict[str, Array],
+    channel: Array | None = None,
 ) -> TeamLog:
-    """The team's logs: V_c, Σ H_d + V_c, edge errors, segments and leader errors."""
+    """The team's logs: V_c, Σ H_d + V_c (+ channel energy), edge errors, segments, leaders."""
     graph = team.graph
     members = [a.name for i, a in enumerate(team.agents) if i in team.cooperative]
     hamiltonians = np.sum([logs[name].H_d for name in members], axis=0)
@@ -206,7 +291,7 @@ def team_log(
     }
     return TeamLog(
         coupling=coupling,
-        lyapunov=hamiltonians + coupling,
+        lyapunov=hamiltonians + coupling + (0.0 if channel is None else channel),
         edge_errors=edge_logs,
         segment=team_segment,
         leader_errors=leader_logs,
@@ -257,6 +342,7 @@ def _rows_at_once(
         state = batch.evaluate(X)
         tau = np.asarray(batch.inputs(state, modes, None, 0.0))
         H_d, V_d = batch.energies(state, modes)
+        applied = batch.saturate(state, tau)
     except Exception:  # noqa: BLE001 - a law written for one agent at a time: row by row
         return None
     for row in (0, rows - 1):
@@ -271,7 +357,8 @@ def _rows_at_once(
         "nu": nu,
         "p_t": batch.reduced_momenta(state),
         "p": batch.momenta(state),
-        "tau": tau,
+        "tau": applied.tau,
+        "saturated": applied.bound,
         "H_d": H_d,
         "V_d": V_d,
         "branch": batch.branch_codes(modes),
@@ -319,10 +406,14 @@ def record_continuous(team: Team, run: ContinuousRun) -> SimulationResult:
         )
         if avoidance is not None:
             team.sense_groups(groups, states, sample.t, margin)  # type: ignore[arg-type]
-        taus = [
-            None if state is None else group.inputs(state, sample.modes[g], z, sample.t)
+        live_modes = [sample.modes[g] for g, state in enumerate(states) if state is not None]
+        b = team.steering_array([gr for gr, _ in live], [st for _, st in live], live_modes, z)
+        applied = [
+            None if state is None else group.applied_inputs(state, sample.modes[g], z, sample.t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
         ]
-        recorder.record(sample.t, states, taus, sample.modes, sample.segments, z)
+        taus: list[Any] = [None if a is None else a.tau for a in applied]
+        bound: list[Any] = [None if a is None else a.bound for a in applied]
+        recorder.record(sample.t, states, taus, sample.modes, sample.segments, z, bound)
     recorder.t[:] = [sample.t for sample in samples]
     return recorder.result(run.events)

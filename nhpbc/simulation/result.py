@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +40,8 @@ class AgentLog:
         matching_residual: largest |residual| of the kinetic and potential
             matching conditions [N]; NaN when F̃ is square (nothing to match).
         z: cooperative variable [N, ℓ] of a team agent, else None.
+        saturated: at each sample, whether an actuator limit changed the
+            law's τ [N] (None: the agent has no limits).
     """
 
     q: Array
@@ -53,6 +56,7 @@ class AgentLog:
     constraint_residual: Array
     matching_residual: Array
     z: Array | None = None
+    saturated: npt.NDArray[np.bool_] | None = None
 
 
 @dataclass
@@ -136,3 +140,5 @@ class SimulationResult:
     rhs_evaluations: int = 0
     team: TeamLog | None = None
     avoidance: AvoidanceLog | None = None
+    #: What the simulated network did (:class:`~nhpbc.network.simulated.NetworkLog`).
+    network: Any = None
