@@ -12,6 +12,20 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
 
+def pytest_configure(config):
+    """Ctrl-C as in a terminal, however pytest was started.
+
+    A shell starts a background job (``cmd &``) with SIGINT ignored, and that
+    is inherited by every process it starts. The tests that interrupt a run,
+    a sweep or a launch would then wait for an interrupt that never comes.
+    A Python handler here is reset to the default in every child at exec.
+    """
+    import signal
+
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 @pytest.fixture(scope="session")
 def paper_run(tmp_path_factory):
     """The main job, run once through the command line: (exit code, folder, summary, arrays)."""
