@@ -393,12 +393,9 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
     # A signal during the import of a compiled module (matplotlib, meshcat's
     # zmq) becomes an ImportError; held here, it is raised once they are loaded.
     with deferred_signals("its modules are loaded"):
-        from .io.limits import start_state_problem
         from .io.results import write_run  # noqa: F401  (loaded now, used by _finish)
-        from .io.run_guard import RunGuard
+        from .io.run_scenario import simulate_scenario
         from .io.scenario import load_scenario
-        from .io.start_result import is_empty, start_only_result
-        from .simulation import simulate
         from .simulation.analysis import summarize  # noqa: F401  (loaded now, used by _finish)
 
         if not args.no_figures:  # matplotlib only when figures are drawn
@@ -420,37 +417,14 @@ def _run(args: argparse.Namespace, scene_sink: Any = None) -> int:
         raise ConfigurationError("--wall-clock-limit", f"must be in (0, 1e7] s, got {limit:g}")
     if limit is None:
         limit = scenario.spec.integrator.wall_clock_limit
-    mode = "continuous" if scenario.options.control_rate is None else "sampled"
-    beyond = start_state_problem(scenario.agents, scenario.options)
-    if beyond is not None:
-        # Already beyond max_position / max_velocity: diverged at t = 0, nothing to integrate.
-        result = start_only_result(scenario.agents, beyond, mode)
-    else:
-        progress, close = _progress(scenario.options.duration, quiet=args.quiet)
-        guard = RunGuard(scenario.options.duration, limit, progress)
-        # The team lives until the process ends: keep the collector's full
-        # passes off its objects (about 10 % of a 1000-robot run).
-        gc.freeze()
-        try:
-            result = simulate(
-                scenario.agents,
-                scenario.options,
-                progress=guard,
-                graph=scenario.graph,
-                avoidance=scenario.avoidance,
-                network=scenario.network,
-            )
-        finally:
-            close()
-        if is_empty(result):
-            # Failed before the first logged sample: a run diverged at t = 0.
-            result = start_only_result(
-                scenario.agents,
-                result.failure or "no sample could be logged",
-                result.mode,
-                result.wall_time,
-                result.rhs_evaluations,
-            )
+    progress, close = _progress(scenario.options.duration, quiet=args.quiet)
+    # The team lives until the process ends: keep the collector's full
+    # passes off its objects (about 10 % of a 1000-robot run).
+    gc.freeze()
+    try:
+        result = simulate_scenario(scenario, limit, progress)
+    finally:
+        close()
     return _finish(args, scenario, result, output, fps, scene_sink=scene_sink)
 
 
@@ -470,24 +444,13 @@ def _finish(
     merged into the summary last (a launch's failed agents and network).
     """
     from .io.results import trajectory_arrays, write_run
-    from .simulation.analysis import Tolerances, summarize
+    from .io.run_scenario import tolerances_of
+    from .simulation.analysis import summarize
 
     if not args.no_figures:
         from .viz.figures import draw_figures
     agents = list(scenario.agents) if agents is None else agents
-    tol = scenario.tolerances
-    summary = summarize(
-        agents,
-        result,
-        scenario.options.duration,
-        Tolerances(
-            position=tol.position,
-            orientation=tol.orientation,
-            settle_position=tol.settle_position,
-            rest_speed=tol.rest_speed,
-            edge=tol.edge,
-        ),
-    )
+    summary = summarize(agents, result, scenario.options.duration, tolerances_of(scenario))
     summary = {"scenario": scenario.name, "source": str(args.scenario), **summary}
     meta = _figure_meta(scenario, summary)
     summary["figure_meta"] = meta

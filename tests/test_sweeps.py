@@ -395,3 +395,15 @@ def test_python_api_and_the_ray_engine_give_the_same_rows(tmp_path, monkeypatch)
     columns = [c for c in local_rows.columns if c != "wall_time_s"]
     pd.testing.assert_frame_equal(local_rows[columns], result.table[columns])
     assert (tmp_path / "out" / "results.parquet").is_file()
+
+
+def test_a_run_of_a_sweep_goes_through_the_scenario_network():
+    """A sweep's run simulates the ``network:`` section too (sweeps vary ``network.delay``)."""
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.io.run_scenario import run_scenario
+
+    data = yaml.safe_load((ROOT / "scenarios" / "valk2018_pendulums_delay.yaml").read_text())
+    data["duration"] = 0.5
+    outcome = run_scenario(scenario_from_dict(data, ROOT / "scenarios"))
+    assert outcome.result.network is not None
+    assert "network" in outcome.summary and outcome.summary["network"]["edges"]
