@@ -114,7 +114,8 @@ def main(repeats: int = 5, only: list[str] | None = None) -> dict:
             "after_over_before": after / before,
         }
         print(f"{name}: before {before:.3f} s, after {after:.3f} s, ratio {after / before:.2f}")
-    return {"machine": platform.processor() or platform.machine(), "repeats": repeats, "cases": rows}
+    machine = platform.processor() or platform.machine()
+    return {"machine": machine, "repeats": repeats, "cases": rows}
 
 
 if __name__ == "__main__":

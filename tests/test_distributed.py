@@ -426,3 +426,26 @@ def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
     assert neighbours.silent() == [team.index["a1"]]
     send(40, {"z": ["a2"], "b": ["a2"]})  # the last sample on every key: finished
     assert not neighbours.finished(team.index["a1"]) and neighbours.finished(team.index["a2"])
+
+
+def test_realtime_reports_how_old_the_steering_vectors_were(tmp_path):
+    """One-hop law in realtime: each /b edge says how many samples old the b used was."""
+    path = scenario_copy(tmp_path, "ddr_formation", 0.5)
+    out = tmp_path / "launch"
+    code = main(
+        ["launch", str(path), "-o", str(out), "--mode", "realtime", "--workers", "2"]
+        + ["--quiet", "--no-figures", "--no-scene"]
+    )
+    assert code in (0, 1)
+    edges = json.loads((out / "summary.json").read_text(encoding="utf-8"))["network"]["edges"]
+    steering = {k: v for k, v in edges.items() if k.endswith("/b")}
+    assert steering, sorted(edges)
+    for name, stats in steering.items():
+        ages = stats["b_age_samples"]
+        assert 0.0 <= ages["same_sample"] <= 1.0, name
+        assert ages["mean"] is not None and 0.0 <= ages["mean"] <= ages["max"], name
+        assert ages["none_yet"] >= 0
+    for name, stats in edges.items():
+        if name.endswith("/z"):
+            assert "b_age_samples" not in stats
+    assert not processes_mentioning(str(path))

@@ -196,3 +196,84 @@ def test_consensus_at_rest_is_an_equilibrium_for_any_heading():
     c = scenario.agents[1].controller
     u = c.compute_network_input(moved["a1"], {n: moved[n][:2] for n in c.neighbours})
     assert np.max(np.abs(u)) > 0.1
+
+
+def _stiffness_without(data: dict, dead: str) -> dict[str, np.ndarray]:
+    """Σ_j W_ij + K_L of every agent over the edges that do not touch ``dead`` (from the YAML)."""
+    names = [a["name"] for a in data["agents"]]
+    total = {name: np.zeros((2, 2)) for name in names}
+    for edge in data["graph"]["edges"]:
+        if dead in (edge["tail"], edge["head"]):
+            continue
+        for end in (edge["tail"], edge["head"]):
+            total[end] += edge["weight"] * np.eye(2)
+    for leader in data["graph"]["leaders"]:
+        total[leader["agent"]] += leader["gain"] * np.eye(2)
+    return total
+
+
+@pytest.mark.parametrize("batch", ["auto", "never"])
+def test_a_dropped_neighbour_leaves_the_steering_stiffness(batch):
+    """After a launch drops a1, every law's Ψ_s (Σ W_ij + K_L) Ψ_sᵀ lacks a1's edges (Ψ_s = I)."""
+    from nhpbc.distributed.agent_loop import _drop_edges
+
+    data = _data("one_hop")
+    scenario = scenario_from_dict(copy.deepcopy(data), base_dir=SCENARIOS)
+    team = _Team(scenario.agents, scenario.options, graph=scenario.graph)
+    groups = team.build_groups(batch)
+    names = [a.name for a in team.agents]
+    before = {
+        name: np.array(team.agents[i].controller.network_stiffness) for i, name in enumerate(names)
+    }
+    _drop_edges(groups, names.index("a1"), names)
+    expected = _stiffness_without(data, "a1")
+    for group in groups:
+        stiffness = np.broadcast_to(group.controller.network_stiffness, (len(group.members), 2, 2))
+        for row, i in enumerate(group.members.tolist()):
+            if names[i] == "a1":
+                continue
+            np.testing.assert_allclose(stiffness[row], expected[names[i]], rtol=0, atol=1e-14)
+    changed = [n for n in ("c", "a2", "a4") if not np.allclose(expected[n], before[n])]
+    assert changed == ["c", "a2", "a4"]  # a1's neighbours: the check can fail
+
+
+def test_a_silent_link_leaves_the_steering_stiffness_and_comes_back():
+    """Simulated network: while a1's links are not active, its neighbours' stiffness lacks them."""
+    data = _data("one_hop")
+    data["control_rate"] = 100.0
+    data["network"] = {"timeout": 0.5}
+    scenario = scenario_from_dict(copy.deepcopy(data), base_dir=SCENARIOS)
+    team = _Team(scenario.agents, scenario.options, graph=scenario.graph, network=scenario.network)
+    groups = team.build_groups("auto")
+    network = team.make_network(groups, 0.01)
+    names = [a.name for a in team.agents]
+    x = team.initial_state()
+    states = [g.evaluate(x) for g in groups]
+    modes = [g.initial_modes(0.0, s) for g, s in zip(groups, states, strict=True)]
+
+    def stiffness_rows():
+        team.inputs(groups, states, modes, 0.0)
+        rows = {}
+        for group in groups:
+            k = np.broadcast_to(group.controller.network_stiffness, (len(group.members), 2, 2))
+            rows.update({names[i]: k[r] for r, i in enumerate(group.members.tolist())})
+        return rows
+
+    network.held_seq[:] = 0  # every link has delivered once
+    network.active[:] = True
+    network.version += 1
+    full = _stiffness_without(data, "nobody")
+    for name, k in stiffness_rows().items():
+        np.testing.assert_allclose(k, full[name], atol=1e-14)
+    network.active[network.sender == names.index("a1")] = False  # a1 falls silent
+    network.version += 1
+    partial = _stiffness_without(data, "a1")
+    silent = stiffness_rows()
+    for name in ("c", "a2", "a4"):
+        np.testing.assert_allclose(silent[name], partial[name], atol=1e-14)
+        assert not np.allclose(silent[name], full[name])
+    np.testing.assert_allclose(silent["a3"], full["a3"], atol=1e-14)  # not a1's neighbour
+    network.active[:] = True  # a1 is heard again
+    network.version += 1
+    for name, k in stiffness_rows().items():
+        np.testing.assert_allclose(k, full[name], atol=1e-14)

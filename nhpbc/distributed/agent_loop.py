@@ -103,6 +103,10 @@ class Part:
         steps: control samples run.
         mode: ``lockstep`` or ``realtime``.
         listened: per hosted agent, the senders its law reads.
+        steering_age: realtime, per sender of b: for each control sample, how
+            many samples old the b used was (sample minus the b's sequence
+            number; -1: none had arrived yet, zero was used). Lockstep uses b
+            of the same sample, always.
     """
 
     names: list[str]
@@ -115,6 +119,7 @@ class Part:
     steps: int = 0
     mode: str = "lockstep"
     listened: dict[str, list[str]] = field(default_factory=dict)
+    steering_age: dict[str, list[int]] = field(default_factory=dict)
 
 
 def check_distributable(scenario: Any) -> None:
@@ -344,15 +349,16 @@ def _drop_edges(
 
     Batched groups get zero weights on the dead neighbour (an exact zero in
     u_i); an agent stepped on its own gets, in its own copy of z, the value
-    z_i - r_ji that makes that edge's error zero. Returns those substitutions
-    by group position: (dead row, own row, r_ji).
+    z_i - r_ji that makes that edge's error zero. Either way the edge also
+    leaves the stiffness Σ W_ij + K_L that the wheeled law's steering term
+    reads (``drop_source``). Returns the substitutions by group position:
+    (dead row, own row, r_ji).
     """
     substitutions = {}
     for g, group in enumerate(groups):
-        if isinstance(group, FamilyGroup) and group.network is not None:
-            # Padding entries point at the member itself, never at a remote agent.
-            group.network.weight[group.network.source == dead] = 0.0
-        elif isinstance(group, PerAgentGroup) and group.cooperative:
+        if isinstance(group, (FamilyGroup, PerAgentGroup)):
+            group.drop_source(dead)
+        if isinstance(group, PerAgentGroup) and group.cooperative:
             coupling = group.controller.coupling
             for name, _, offset in coupling.neighbours:
                 if name == names[dead]:
@@ -431,6 +437,7 @@ def run_agents(
     sending = threading.Lock()  # the loop's publications and the heartbeat's resends
     stopped = threading.Event()
     misses = 0
+    steering_age: dict[str, list[int]] = {}
     wall_start = time.perf_counter()
     if lockstep or start is None:
         t0 = time.monotonic()
@@ -570,6 +577,11 @@ def run_agents(
             gather(step, t, second_phase)
             for j, value in neighbours.b.items():
                 b[j] = value
+            if not lockstep:
+                for j in neighbours.b_from:
+                    held = neighbours.inboxes["b"].newest.get(agent_names[j])
+                    age = -1 if held is None else step - held.sequence
+                    steering_age.setdefault(agent_names[j], []).append(age)
         applied = [
             group.applied_inputs(state, modes[g], views[g], t, b)
             for g, (group, state) in enumerate(zip(groups, states, strict=True))
@@ -612,4 +624,5 @@ def run_agents(
         steps=step + 1,
         mode=mode,
         listened=neighbours.listened,
+        steering_age=steering_age,
     )

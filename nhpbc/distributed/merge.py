@@ -100,6 +100,22 @@ def _milliseconds(values: list[float]) -> dict[str, float]:
     }
 
 
+def _ages(ages: list[int] | None) -> dict[str, Any]:
+    """How old the b a law used was, in control samples (realtime; module Part.steering_age)."""
+    if not ages:
+        return {}
+    values = np.asarray(ages)
+    arrived = values[values >= 0]
+    return {
+        "b_age_samples": {
+            "same_sample": float(np.mean(values == 0)),
+            "mean": float(np.mean(arrived)) if arrived.size else None,
+            "max": int(np.max(arrived)) if arrived.size else None,
+            "none_yet": int(np.sum(values < 0)),
+        }
+    }
+
+
 def network_statistics(parts: list[Part]) -> dict[str, Any]:
     """Summary entry ``network``: per edge ``sender->receiver`` and per agent.
 
@@ -128,5 +144,6 @@ def network_statistics(parts: list[Part]) -> dict[str, Any]:
                     "lost": int(part.lost.get(key, 0)),
                     "first_sequence": int(part.first.get(key, 0)),
                     **_milliseconds(values),
+                    **(_ages(part.steering_age.get(sender)) if kind == "b" else {}),
                 }
     return {"edges": dict(sorted(edges.items())), "agents": agents}

@@ -298,6 +298,29 @@ class NetworkArrays:
         self.net: SimulatedNetwork | None = None
         self.link: npt.NDArray[np.int64] | None = None
         self._cache: tuple[int, Array, Array] | None = None
+        #: Bumped whenever :attr:`stiffness` changes (an edge dropped or back).
+        self.stiffness_version = 0
+
+    def drop_source(self, dead: int) -> bool:
+        """Take every edge from team agent ``dead`` out: zero weights, stiffness without them.
+
+        Returns whether any member had such an edge. Padding entries point at
+        the member itself, never at another agent, so they are left alone.
+        """
+        rows = self.source == dead
+        if not np.any(rows):
+            return False
+        self.weight[rows] = 0.0
+        self._set_stiffness(np.ones(self.source.shape))
+        return True
+
+    def _set_stiffness(self, counted: Array) -> None:
+        """Stiffness = Σ_j counted_ij W_ij + K_L (-∂u_i/∂z_i over the edges that count)."""
+        stiffness = np.einsum("nd,ndab->nab", counted, self.weight)
+        stiffness = stiffness + np.where(self.has_leader[:, None, None], self.leader_gain, 0.0)
+        if not np.array_equal(stiffness, self.stiffness):
+            self.stiffness = stiffness
+            self.stiffness_version += 1
 
     def attach(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' z from what ``network`` delivered, not from the team's z.
@@ -331,6 +354,12 @@ class NetworkArrays:
                 live = live & ~wave
                 held = np.where(wave[..., None], 0.0, held)
                 held[..., : self.dim] += np.where(wave[..., None], scattering.force[safe], 0.0)
+                counted = live | wave  # a wave link keeps its W (its spring is not dropped)
+            else:
+                counted = live
+            # A link that is not live (silent past the timeout, or failed) leaves
+            # u_i, and so the stiffness the wheeled law's steering term reads.
+            self._set_stiffness(counted.astype(float))
             self._cache = (net.version, held, live[..., None].astype(float))
         return self._cache[1], self._cache[2]
 
@@ -413,6 +442,7 @@ class PerAgentGroup(AgentGroup):
         # With a simulated network: the member's coupling as arrays, read from the links.
         self._arrays: NetworkArrays | None = None
         self._u: Array | None = None
+        self._stiffness_seen = 0
 
     def attach_network(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' messages from ``network`` (through the team law's array API)."""
@@ -425,7 +455,24 @@ class PerAgentGroup(AgentGroup):
     def _received_input(self, state: ReducedState, z: Array | None) -> Array:
         assert self._arrays is not None
         own = _sent_value(self.controller, state)[None, :]
-        return self._arrays.compute(own, None)[0]  # type: ignore[no-any-return]
+        u = self._arrays.compute(own, None)[0]
+        self._stiffness_seen = _follow_stiffness(
+            self.controller, self._arrays, self._stiffness_seen, 0
+        )
+        return u  # type: ignore[no-any-return]
+
+    def drop_source(self, dead: int) -> None:
+        """Take the edge from team agent ``dead`` out of the law's stiffness (a launch drop).
+
+        The edge's term in u_i is removed by the caller (the substituted z of
+        :func:`nhpbc.distributed.agent_loop._drop_edges`).
+        """
+        if not self.cooperative:
+            return
+        coupling = self.controller.coupling
+        arrays = NetworkArrays([coupling], self._index, coupling.stiffness().shape[0])
+        if arrays.drop_source(dead):
+            _follow_stiffness(self.controller, arrays, 0, 0)
 
     def evaluate(self, x: Array) -> ReducedState:
         """The agent's reduced state."""
@@ -625,6 +672,7 @@ class FamilyGroup(AgentGroup):
         self.guard_names = tuple(self.agents[0].controller.guard_names)
         self._u: Array | None = None
         self._pull: Array | None = None
+        self._stiffness_seen = 0
 
     def attach_avoidance(self, avoidance: Avoidance) -> None:
         """Nothing to do: a member's law reads its sensed repulsion itself.
@@ -664,8 +712,20 @@ class FamilyGroup(AgentGroup):
     def _network_input(self, state: ReducedState, z: Array | None) -> Array:
         assert self.network is not None
         if z is not None:
-            return self.network.compute(z[self.members], z)
-        return self.network.compute(_sent_value(self.controller, state), None)
+            u = self.network.compute(z[self.members], z)
+        else:
+            u = self.network.compute(_sent_value(self.controller, state), None)
+        self._stiffness_seen = _follow_stiffness(
+            self.controller, self.network, self._stiffness_seen, None
+        )
+        return u
+
+    def drop_source(self, dead: int) -> None:
+        """Take every edge from team agent ``dead`` out of the members' laws (a launch drop)."""
+        if self.network is not None and self.network.drop_source(dead):
+            self._stiffness_seen = _follow_stiffness(
+                self.controller, self.network, self._stiffness_seen, None
+            )
 
     def steering(self, state: ReducedState, modes: Mode, z: Array | None) -> Array | None:
         """The members' steering vectors [N, ℓ] (None unless the law sends them)."""
@@ -762,6 +822,22 @@ class FamilyGroup(AgentGroup):
         if residual.shape[-1] == 0:
             return np.zeros(len(self))
         return np.max(np.abs(residual), axis=-1)  # type: ignore[no-any-return]
+
+
+def _follow_stiffness(controller: Any, arrays: NetworkArrays, seen: int, member: int | None) -> int:
+    """Hand the law the edges' stiffness once it changed; returns the version handed.
+
+    A law that reads Σ_j W_ij + K_L (the wheeled team law's steering term,
+    :meth:`~nhpbc.team.PcdCooperativeController.set_coupling_stiffness`)
+    follows the edges that count; ``member`` picks one row for a law of one
+    agent (None: the group's stacked law takes every row).
+    """
+    if arrays.stiffness_version == seen:
+        return seen
+    setter = getattr(controller, "set_coupling_stiffness", None)
+    if setter is not None:
+        setter(arrays.stiffness if member is None else arrays.stiffness[member])
+    return arrays.stiffness_version
 
 
 def _sent_value(controller: Any, state: Any) -> Array:

@@ -44,7 +44,7 @@ from ..controllers.pcd_controller import (
     check_block_damping,
 )
 from ..exceptions import ConfigurationError
-from ..linalg import mtv, mv, quadratic
+from ..linalg import mtv, mv, quadratic, transpose
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
 from ..potentials.potential import Potential, ZeroPotential
@@ -143,8 +143,7 @@ class PcdCooperativeController(Controller):
         check_block_damping(
             self.law, f"{field}.K_v" if damping is not None else f"{field}.reduced_damping"
         )
-        # ∂g/∂s of the network part: Ψ_s (Σ_j W_ij + K_L) Ψ_sᵀ [n_s, n_s].
-        self.network_stiffness = self.Psi_s @ coupling.stiffness() @ self.Psi_s.T
+        self.set_coupling_stiffness(coupling.stiffness())
         self.repulsion: Potential | None = None  # the sensed APF, part of V_ds
         self.switch = switch or BranchSwitch()
         self.goal_r: Array | None = None
@@ -160,6 +159,17 @@ class PcdCooperativeController(Controller):
                 as_matrix(Q_r_goal, model.n_r, f"{field}.Q_r_goal"), f"{field}.Q_r_goal"
             )
             self.guard_names = ("branch_switch",)
+
+    def set_coupling_stiffness(self, stiffness: Array) -> None:
+        """Σ_j W_ij + K_L [..., ℓ, ℓ] over the edges that count now.
+
+        The steering term reads ∂g/∂s of the network part,
+        Ψ_s (Σ_j W_ij + K_L) Ψ_sᵀ [..., n_s, n_s]; when an edge leaves u_i (a
+        neighbour dropped as failed, a link silent past its timeout) it must
+        leave this stiffness too, or the law descends a potential that is no
+        longer the one it is built on (the groups call this).
+        """
+        self.network_stiffness = self.Psi_s @ stiffness @ transpose(self.Psi_s)
 
     @property
     def neighbours(self) -> tuple[str, ...]:
