@@ -449,3 +449,37 @@ def test_realtime_reports_how_old_the_steering_vectors_were(tmp_path):
         if name.endswith("/z"):
             assert "b_age_samples" not in stats
     assert not processes_mentioning(str(path))
+
+
+def test_a_process_senses_the_pairs_of_its_own_agents_as_the_whole_team_would():
+    """Avoidance.focus_on: the pairs with a hosted agent and their repulsions, nothing else."""
+    import yaml
+
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.simulation.team import Team
+
+    data = yaml.safe_load((ROOT / "scenarios" / "cross_4_ddr.yaml").read_text(encoding="utf-8"))
+    data["agents"] = [dict(a) for a in data["agents"]]
+    for k, agent in enumerate(data["agents"]):  # four robots crowded around the centre
+        angle = np.pi / 4 + k * np.pi / 2
+        agent["initial"] = {"q": [0.3 * np.cos(angle), 0.3 * np.sin(angle), angle + 2.0]}
+    scenario = scenario_from_dict(data, base_dir=ROOT / "scenarios")
+    team = Team(scenario.agents, scenario.options, scenario.avoidance, None)
+    groups = team.build_groups("auto")
+    x = team.initial_state()
+    states = [group.evaluate(x) for group in groups]
+    avoidance = team.avoidance
+    team.sense_groups(groups, states, None, 0.0)
+    everything = {(c.a, c.b): c.distance for c in avoidance.contacts}
+    gradient, value = avoidance.arrays.gradient.copy(), avoidance.arrays.value.copy()
+    assert len(everything) == 6  # every pair is within reach: the filter has work to do
+    avoidance.focus_on([1])
+    team.sense_groups(groups, states, None, 0.0)
+    focused = {(c.a, c.b): c.distance for c in avoidance.contacts}
+    assert sorted(focused) == [(0, 1), (1, 2), (1, 3)]
+    for pair, distance in focused.items():
+        assert distance == everything[pair]
+    np.testing.assert_array_equal(avoidance.arrays.gradient[1], gradient[1])
+    assert avoidance.arrays.value[1] == value[1]
+    team = Team(scenario.agents, scenario.options, scenario.avoidance, None)  # a new run
+    assert avoidance.focus is None

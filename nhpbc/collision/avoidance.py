@@ -277,6 +277,24 @@ class Avoidance:
         self._others = [i for i in range(len(self.geometries)) if i not in pooled]
         self._parameters = _FieldParameters(self.fields)
         self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
+        #: Agents whose pairs are sensed (None: every pair); see :meth:`focus_on`.
+        self.focus: npt.NDArray[np.bool_] | None = None
+
+    def focus_on(self, agents: Iterable[int] | None) -> None:
+        """Sense only the pairs with at least one of ``agents`` (team indices); None: all.
+
+        One process of a distributed run hosts some agents: the repulsions of
+        the others are computed by their own processes, so the pairs between
+        two of them are not its business. The contacts, the repulsion of the
+        agents in focus and the logged distances of their pairs are those of
+        sensing the whole team. :meth:`reset` (a new run) senses all again.
+        """
+        if agents is None:
+            self.focus = None
+            return
+        focus = np.zeros(len(self.names), dtype=bool)
+        focus[list(agents)] = True
+        self.focus = focus
 
     @property
     def repulsions(self) -> tuple[RepulsionPotential | None, ...]:
@@ -297,6 +315,7 @@ class Avoidance:
         """
         self.contacts = []
         self.pair_evaluations = 0
+        self.focus = None
         self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
         for repulsion in self._repulsions:
             if repulsion is not None:
@@ -338,6 +357,9 @@ class Avoidance:
                 speeds[pool.indices] = pool.speed_bounds()
         influence = self._influence_bounds(speeds) + margin
         pairs = candidate_pairs(centers, radii, influence)
+        if len(pairs) and self.focus is not None:
+            pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            pairs = pairs[self.focus[pairs[:, 0]] | self.focus[pairs[:, 1]]]
         if len(pairs) == 0:
             self.contacts = []
             return self.contacts

@@ -89,7 +89,7 @@ class Part:
 
     Attributes:
         names: the agents it hosted.
-        result: their logs (the avoidance log covers the whole team as sensed here).
+        result: their logs (the avoidance log covers the pairs with a hosted agent).
         dropped: neighbours it found silent: ``{name: {"failed_at": t, "last_heard": t}}``
             [s, simulated time].
         latency: per sender and kind (``"a/z"``, ``"a/b"``), the latencies of the messages
@@ -414,6 +414,8 @@ def run_agents(
             "--name", f"no agent {unknown[0]!r} in the scenario; agents: {', '.join(team.index)}"
         )
     local = sorted(team.index[name] for name in names)
+    if team.avoidance is not None:
+        team.avoidance.focus_on(local)  # the other pairs are their own processes' business
     groups = team.build_groups(options.batch, only=set(local))
     where = {int(i): (g, j) for g, group in enumerate(groups) for j, i in enumerate(group.members)}
     neighbours = _Neighbours(team, local, link, network_timeout(scenario), steps)

@@ -4,9 +4,10 @@ Each process logs the agents it hosts (:class:`~nhpbc.distributed.agent_loop.Par
 the launcher puts them back in the scenario's order and rebuilds what spans
 processes: the team's coupling potential and edge errors from the logged z
 (:func:`~nhpbc.simulation.logs.coupling_of`, the formula of a single-process
-run), the events in time order, and the avoidance log of the process that
-hosts the first agent (every process senses the whole team; in lockstep they
-all see the same distances). Realtime statistics are summarised per edge
+run), the events in time order, and one avoidance log from the parts' (each
+process senses the pairs with one of its agents: a pair that spans two
+processes is sensed by both, the same distances in lockstep, and the smaller
+is kept). Realtime statistics are summarised per edge
 (latency p50, p99, max; messages lost) and per agent (deadline misses).
 """
 
@@ -38,6 +39,50 @@ def _cut_avoidance(log: AvoidanceLog, rows: int) -> AvoidanceLog:
     )
 
 
+def _merge_avoidance(parts: list[Part], rows: int, order: dict[str, int]) -> AvoidanceLog:
+    """One team's avoidance log from the processes' (module docstring).
+
+    Per log sample the smallest distance over the processes; per pair the
+    smaller of the two processes' values where it spans two; an agent's
+    circulation tank from the process that hosts it.
+    """
+    logs = [(part, part.result.avoidance) for part in parts if part.result.avoidance is not None]
+    first = _cut_avoidance(logs[0][1], rows)
+    pair_distances: dict[str, Any] = {}
+    pair_minimum: dict[tuple[str, str], tuple[float, float]] = {}
+    sources: dict[str, set[str]] = {}
+    tank: dict[str, Any] = {}
+    for part, log in logs:
+        for key, value in log.pair_distances.items():
+            held = pair_distances.get(key)
+            value = value[:rows]
+            pair_distances[key] = value if held is None else np.fmin(held, value)
+        for pair, (distance, t) in log.pair_minimum.items():
+            if pair not in pair_minimum or distance < pair_minimum[pair][0]:
+                pair_minimum[pair] = (distance, t)
+        for name, felt in log.final_sources.items():
+            sources.setdefault(name, set()).update(felt)
+        tank.update({name: log.tank[name][:rows] for name in part.names if name in log.tank})
+
+    def pair_order(key: str) -> tuple[int, int]:
+        a, b = key.split("--")
+        return order[a], order[b]
+
+    return replace(
+        first,
+        min_distance=np.min([log.min_distance[:rows] for _, log in logs], axis=0),
+        pair_distances={key: pair_distances[key] for key in sorted(pair_distances, key=pair_order)},
+        pair_minimum=dict(
+            sorted(pair_minimum.items(), key=lambda item: (order[item[0][0]], order[item[0][1]]))
+        ),
+        final_sources={
+            name: sorted(felt, key=order.__getitem__)
+            for name, felt in sorted(sources.items(), key=lambda item: order[item[0]])
+        },
+        tank={name: tank[name] for name in sorted(tank, key=order.__getitem__)},
+    )
+
+
 def merge_parts(scenario: Any, parts: list[Part]) -> SimulationResult:
     """The run's :class:`~nhpbc.simulation.result.SimulationResult` from its parts.
 
@@ -66,9 +111,7 @@ def merge_parts(scenario: Any, parts: list[Part]) -> SimulationResult:
         failed_at=failures[0].failed_at if failures else None,
         mode="sampled",
         rhs_evaluations=sum(part.result.rhs_evaluations for part in parts),
-        avoidance=None
-        if first.result.avoidance is None
-        else _cut_avoidance(first.result.avoidance, rows),
+        avoidance=None if first.result.avoidance is None else _merge_avoidance(parts, rows, order),
     )
     graph = scenario.graph
     team = Team(scenario.agents, scenario.options, None, graph)
