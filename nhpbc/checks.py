@@ -6,6 +6,8 @@ as ``field: problem (fix)``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import numpy.typing as npt
 
@@ -49,13 +51,26 @@ def as_matrix(value: npt.ArrayLike, size: int, field: str) -> Array:
 
 def check_positive_definite(matrix: Array, field: str, semidefinite: bool = False) -> Array:
     """Raise unless ``matrix`` is symmetric positive (semi)definite."""
-    scale = max(1.0, float(np.max(np.abs(matrix))))
-    if np.max(np.abs(matrix - matrix.T)) > 1e-12 * scale:
+    symmetric, min_eig = _definiteness(matrix.tobytes(), matrix.shape)
+    if not symmetric:
         raise NotPositiveDefinite(field, float("nan"), symmetric=False)
-    min_eig = float(np.min(np.linalg.eigvalsh(matrix))) if matrix.size else 1.0
     if min_eig < 0.0 or (not semidefinite and min_eig <= 0.0):
         raise NotPositiveDefinite(field, min_eig)
     return matrix
+
+
+@functools.lru_cache(maxsize=256)
+def _definiteness(data: bytes, shape: tuple[int, ...]) -> tuple[bool, float]:
+    """(symmetric to 1e-12, smallest eigenvalue) of a float matrix given by its bytes.
+
+    Cached: a team of a thousand robots gives every one the same gains, and
+    each law checks several of them.
+    """
+    matrix = np.frombuffer(data, dtype=float).reshape(shape)
+    scale = max(1.0, float(np.max(np.abs(matrix)))) if matrix.size else 1.0
+    if matrix.size and np.max(np.abs(matrix - matrix.T)) > 1e-12 * scale:
+        return False, float("nan")
+    return True, float(np.min(np.linalg.eigvalsh(matrix))) if matrix.size else 1.0
 
 
 def check_skew(matrix: Array, field: str) -> Array:

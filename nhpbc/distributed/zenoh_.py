@@ -109,7 +109,7 @@ class ZenohLink:
         self.scenario = scenario
         self.listen = list(listen)
         self.connect = list(connect)
-        self.received: queue.Queue[Received] = queue.Queue()
+        self.received: queue.SimpleQueue[Received] = queue.SimpleQueue()
         self._publishers: dict[tuple[str, str], Any] = {}
         self._subscribers: list[Any] = []
         try:

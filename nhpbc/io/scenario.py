@@ -9,6 +9,7 @@ naming the YAML field, e.g. ``agents[0].controller.Q_s``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -301,18 +302,17 @@ def build_team(
                 raise NotFound(f"{where}.agents", "agent", name, list(by_name))
         for tail, head in topology_edges(topology.kind, topology.agents, f"{where}.kind"):
             pairs.append((tail, head, topology.weight, topology.offset, where))
-    members: list[str] = []
+    seen: dict[str, None] = {}  # the members in order of first mention
     for tail, head, _, _, where in pairs:
         for name in (tail, head):
             if name not in by_name:
                 raise NotFound(where, "agent", name, list(by_name))
-            if name not in members:
-                members.append(name)
+            seen[name] = None
     for i, leader in enumerate(spec.leaders):
         if leader.agent not in by_name:
             raise NotFound(f"{field}.leaders[{i}].agent", "agent", leader.agent, list(by_name))
-        if leader.agent not in members:
-            members.append(leader.agent)
+        seen[leader.agent] = None
+    members = list(seen)
     index = {agent.name: i for i, agent in enumerate(agents)}
     variables = {
         name: _cooperative_variable(by_name[name], specs[index[name]], f"agents[{index[name]}]")
@@ -588,21 +588,9 @@ def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | No
         effort = np.array(model.pin_model.effortLimit, dtype=float)
         velocity = np.array(model.pin_model.velocityLimit, dtype=float)
     elif isinstance(model, UrdfWheeledModel) and model.actuation == "differential":
-        from lxml import etree
-
-        source = str(getattr(model, "urdf_source", ""))
-        tree = etree.parse(source, etree.XMLParser(remove_comments=True))
-        values = []
-        joints = {element.get("name"): element for element in tree.iter("joint")}
-        for joint in reversed(spec.wheels):  # inputs are (tau_right, tau_left)
-            element = joints.get(joint)
-            limit = element.find("limit") if element is not None else None
-            values.append(
-                [
-                    float(limit.get(key, 0.0)) if limit is not None else 0.0
-                    for key in ("effort", "velocity")
-                ]
-            )
+        source = Path(str(getattr(model, "urdf_source", "")))
+        # Inputs are (tau_right, tau_left): the wheels in reverse order.
+        values = _joint_limits(str(source), source.stat().st_mtime_ns, tuple(reversed(spec.wheels)))
         effort, velocity = np.array(values).T
     else:
         return None
@@ -611,6 +599,31 @@ def _declared_limits(model: ConstrainedModel, spec: Any) -> tuple[Any, Any] | No
     if not np.any(np.isfinite(effort)):
         return None
     return effort, velocity
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_limits(
+    source: str, modified: int, joints: tuple[str, ...]
+) -> tuple[tuple[float, float], ...]:
+    """(effort, velocity) the URDF at ``source`` declares for ``joints`` (0: not given).
+
+    Read once per file and version (``modified``), not once per robot of a team.
+    """
+    from lxml import etree
+
+    tree = etree.parse(source, etree.XMLParser(remove_comments=True))
+    elements = {element.get("name"): element for element in tree.iter("joint")}
+    values = []
+    for joint in joints:
+        element = elements.get(joint)
+        limit = element.find("limit") if element is not None else None
+        values.append(
+            tuple(
+                float(limit.get(key, 0.0)) if limit is not None else 0.0
+                for key in ("effort", "velocity")
+            )
+        )
+    return tuple(values)  # type: ignore[arg-type]
 
 
 def _build_limits(spec: Any, model: ConstrainedModel, field: str) -> ActuatorLimits | None:
