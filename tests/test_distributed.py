@@ -394,7 +394,7 @@ def test_bad_input_names_the_field(tmp_path, capsys):
 
 def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
     """One quiet key is enough: z still coming, b not, is dropped as z not coming is."""
-    from nhpbc.distributed.agent_loop import _Neighbours
+    from nhpbc.distributed.neighbours import Neighbours
     from nhpbc.distributed.zenoh_ import Received
     from nhpbc.io.scenario import load_scenario
     from nhpbc.network.inbox import Message, encode
@@ -403,11 +403,11 @@ def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
     scenario = load_scenario(scenario_copy(tmp_path, "ddr_formation", 0.4))
     team = Team(scenario.agents, scenario.options, scenario.avoidance, None)
 
-    class Link:  # what _Neighbours asks of a ZenohLink
+    class Link:  # what Neighbours asks of a ZenohLink
         def subscribe(self, agent: str, kind: str) -> None:
             pass
 
-    neighbours = _Neighbours(team, [team.index["c"]], Link(), 0.2, 40)
+    neighbours = Neighbours(team, [team.index["c"]], Link(), 0.2, 40)
     spokes = ["a1", "a2", "a3", "a4"]
     assert sorted(neighbours.keys) == sorted(
         (team.index[a], kind) for a in spokes for kind in ("z", "b")

@@ -182,18 +182,24 @@ class Team:
         return z
 
     def steering_array(
-        self, groups: list[AgentGroup], states: list[Any], modes: list[Any], z: Array | None
+        self,
+        groups: list[AgentGroup],
+        states: list[Any],
+        modes: list[Any],
+        z: Array | None | Sequence[Array | None],
     ) -> Array | None:
         """Every agent's steering vector b [N, ℓ], sent with its z (zero rows: none sent).
 
-        None when no group sends one: a team without wheeled members under
-        the one-hop law (docs/theory.md §9.6) exchanges z only.
+        ``z``: the team's z, or one view of it per group. None when no group
+        sends one: a team without wheeled members under the one-hop law
+        (docs/theory.md §9.6) exchanges z only.
         """
-        if z is None:
-            return None
+        views = z if isinstance(z, list) else [z] * len(groups)
         b: Array | None = None
-        for group, state, mode in zip(groups, states, modes, strict=True):
-            rows = group.steering(state, mode, z)
+        for group, state, mode, view in zip(groups, states, modes, views, strict=True):
+            if view is None:
+                continue
+            rows = group.steering(state, mode, view)
             if rows is None:
                 continue
             if b is None:
