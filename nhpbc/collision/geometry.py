@@ -296,12 +296,3 @@ class PlanarBodyGeometry(AgentGeometry):
         J[0, 2] = -(point[1] - self._q[1])
         J[1, 2] = point[0] - self._q[0]
         return J
-
-
-def bounding_spheres(geometries: Sequence[AgentGeometry]) -> tuple[Array, Array]:
-    """Centres [N, 3] and radii [N] of the agents' bounding spheres (after update)."""
-    centers = np.empty((len(geometries), 3))
-    radii = np.empty(len(geometries))
-    for i, geometry in enumerate(geometries):
-        centers[i], radii[i] = geometry.bounding_sphere()
-    return centers, radii

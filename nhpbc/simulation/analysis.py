@@ -52,11 +52,6 @@ class Tolerances:
     edge: float = 0.01  #: final ‖z_h - z_t - r‖ for consensus, and its settling band
 
 
-def wrap_angle(angle: Array | float) -> Array | float:
-    """Angle(s) wrapped to [-π, π)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def _goal(agent: Agent) -> tuple[Array | None, Array | None]:
     controller = agent.controller
     return getattr(controller, "goal_s", None), getattr(controller, "goal_r", None)
