@@ -462,9 +462,10 @@ def _finish(
                 summary[key] = value
     arrays = trajectory_arrays(result)
     for agent in agents:
-        points = [agent.controller.compute_task_point(q) for q in result.agents[agent.name].q]
-        if points and points[0] is not None:
-            arrays[f"{agent.name}/position"] = np.array(points)
+        q = result.agents[agent.name].q
+        points = agent.controller.compute_task_point(q) if len(q) else None
+        if points is not None:  # every sample at once (the laws take a batch axis)
+            arrays[f"{agent.name}/position"] = np.asarray(points, dtype=float).reshape(len(q), 3)
 
     def figures(folder: Path) -> list[Path]:
         return draw_figures(arrays, meta, folder, fmt=args.format)

@@ -284,3 +284,18 @@ def test_signature_groups_equal_structure_and_stack_refuses_other_structure():
     assert signature(single) != signature(free)  # one has an orientation goal
     with pytest.raises(nhpbc.batching.Unstackable):
         stack([single, free])
+
+
+@pytest.mark.parametrize("key", list(EXAMPLES), ids=_ids(EXAMPLES))
+def test_task_point_over_samples_equals_each_sample_alone(key):
+    """compute_task_point takes a batch axis: what trajectory.npz's <agent>/position is built on."""
+    _, agent = _load(key)
+    rng = np.random.default_rng(7)
+    q = np.array([_random_state(agent, rng)[0] for _ in range(N)])
+    alone = [agent.controller.compute_task_point(row) for row in q]
+    together = agent.controller.compute_task_point(q)
+    if alone[0] is None:
+        assert together is None
+        return
+    assert np.asarray(together).shape == (N, 3)
+    np.testing.assert_allclose(together, np.array(alone), rtol=0, atol=1e-13)

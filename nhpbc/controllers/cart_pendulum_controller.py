@@ -147,6 +147,7 @@ class CartPendulumController(UnderactuatedController):
         super().__init__(model, design, goal_z, K_z, K_d, damping, field)
 
     def compute_task_point(self, q: Array) -> Array:
-        """The pole's tip in the vertical plane, (x + L sin φ, L cos φ, 0) (one agent)."""
+        """The pole's tip in the vertical plane, (x + L sin φ, L cos φ, 0) [..., 3]."""
         L = self.design.L  # type: ignore[attr-defined]
-        return np.array([q[1] + L * np.sin(q[0]), L * np.cos(q[0]), 0.0])
+        phi = q[..., 0]
+        return np.stack([q[..., 1] + L * np.sin(phi), L * np.cos(phi), np.zeros_like(phi)], -1)

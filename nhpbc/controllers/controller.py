@@ -79,7 +79,7 @@ class Controller(ABC):
         raise NotImplementedError(f"{type(self).__name__} has no guards")
 
     def compute_task_point(self, q: Array) -> Array | None:
-        """World position [3] of the point the law steers (for plots); None if none."""
+        """World position [..., 3] of the point the law steers (for plots); None if none."""
         return None
 
     def compute_goal_error(self, q: Array) -> GoalError | None:

@@ -182,5 +182,5 @@ class PvtolController(UnderactuatedController):
         super().__init__(model, design, goal_z, K_z, K_d, damping, field)
 
     def compute_task_point(self, q: Array) -> Array:
-        """(x, y, 0) for plots (one agent)."""
-        return np.array([q[0], q[1], 0.0])
+        """(x, y, 0) for plots [..., 3]."""
+        return np.stack([q[..., 0], q[..., 1], np.zeros_like(q[..., 0])], axis=-1)

@@ -248,14 +248,15 @@ class CooperativeController(Controller):
         return self.law.compute_goal_error(q)
 
     def compute_task_point(self, q: Array) -> Array | None:
-        """The local law's task point, the frame of z (all of x, y, z), else z padded to 3-D."""
+        """The local law's task point, the frame of z (x, y, z), else z padded to 3-D [..., 3]."""
         point = self.law.compute_task_point(q)
         if point is not None:
             return point
         if isinstance(self.variable, FramePositionVariable):
             return self.variable.model.frame_position(q, self.variable.frame_id)
         z = self.compute_cooperative_variable(q)
-        return np.concatenate([z, np.zeros(max(0, 3 - z.size))])[:3]
+        padding = np.zeros(z.shape[:-1] + (max(0, 3 - z.shape[-1]),))
+        return np.concatenate([z, padding], axis=-1)[..., :3]
 
     def describe(self) -> str:
         """Short description."""

@@ -379,9 +379,9 @@ class PcdCooperativeController(Controller):
         return None
 
     def compute_task_point(self, q: Array) -> Array:
-        """The cooperative point in 3-D."""
+        """The cooperative point in 3-D [..., 3]."""
         z = self.compute_cooperative_variable(q)
-        return np.concatenate([z, np.zeros(3 - z.size)])
+        return np.concatenate([z, np.zeros(z.shape[:-1] + (3 - z.shape[-1],))], axis=-1)
 
     def describe(self) -> str:
         """Short description."""
