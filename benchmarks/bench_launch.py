@@ -3,7 +3,9 @@
 1. **Lockstep.** ``ddr_formation`` (five differential drives, one-hop law)
    sampled at 1000 Hz for 4 s: wall time of the whole ``nhpbc launch``
    command (one process per agent, and ``--workers 2``) against that of
-   ``nhpbc run`` on the same file. Target: within 5x.
+   ``nhpbc run`` on the same file. Target: within 5x. The same for
+   ``valk2018_pendulums`` (three agents, so three processes) at 100 Hz for
+   40 s, where the processes are not many more than the cores.
 2. **Real time at 100 Hz, 5 s.** A ring of differential drives (the team of
    bench_team.py): 20 robots as 20 processes, and 100 robots in
    ``--workers 2``. Deadline misses (target under 1 % per process) and the
@@ -67,6 +69,14 @@ def _formation(folder: Path) -> Path:
     return path
 
 
+def _valk(folder: Path) -> Path:
+    text = (ROOT / "scenarios" / "valk2018_pendulums.yaml").read_text(encoding="utf-8")
+    text = re.sub(r"^duration: .*$", "duration: 40.0\ncontrol_rate: 100", text, flags=re.M)
+    path = folder / "valk2018_100Hz.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
 def _ring_file(folder: Path, n: int) -> Path:
     data = _ring("ddr", n)
     data.update(duration=5.0, control_rate=100.0, log_rate=20.0)
@@ -75,8 +85,7 @@ def _ring_file(folder: Path, n: int) -> Path:
     return path
 
 
-def lockstep(folder: Path, repeats: int) -> dict:
-    path = _formation(folder)
+def lockstep(folder: Path, repeats: int, path: Path, scenario: str) -> dict:
     best = {"run": np.inf, "launch": np.inf, "launch_workers_2": np.inf}
     for k in range(repeats):  # interleaved: the machine's load affects all alike
         out = folder / f"lockstep_{k}"
@@ -89,7 +98,7 @@ def lockstep(folder: Path, repeats: int) -> dict:
             _command("launch", str(path), "-o", str(out / "w"), "--workers", "2", *FLAGS),
         )
     return {
-        "scenario": "ddr_formation, 1000 Hz, 4 s (4000 samples, one-hop law: two exchanges each)",
+        "scenario": scenario,
         "wall_s": best,
         "launch_over_run": best["launch"] / best["run"],
         "launch_workers_2_over_run": best["launch_workers_2"] / best["run"],
@@ -227,7 +236,18 @@ def main() -> None:
         result = {
             "machine_cores": os.cpu_count(),
             "load_average_before": os.getloadavg(),
-            "lockstep": lockstep(folder, repeats),
+            "lockstep": lockstep(
+                folder,
+                repeats,
+                _formation(folder),
+                "ddr_formation, 1000 Hz, 4 s (4000 samples, one-hop law: two exchanges each)",
+            ),
+            "lockstep_3_processes": lockstep(
+                folder,
+                repeats,
+                _valk(folder),
+                "valk2018_pendulums, 100 Hz, 40 s (4000 samples, one exchange each)",
+            ),
             "realtime_100_workers_2": realtime(folder, 100, 2, max(repeats, 3)),
             "realtime_20_processes": realtime(folder, 20, None, repeats),
             "per_sample": per_sample(folder),
