@@ -483,3 +483,35 @@ def test_a_process_senses_the_pairs_of_its_own_agents_as_the_whole_team_would():
     assert avoidance.arrays.value[1] == value[1]
     team = Team(scenario.agents, scenario.options, scenario.avoidance, None)  # a new run
     assert avoidance.focus is None
+
+
+def test_a_killed_launcher_leaves_no_temporary_folder(tmp_path):
+    """SIGKILL of the launcher: its agents stop, and the last of them removes its folder."""
+    import tempfile
+
+    path = scenario_copy(tmp_path, "valk2018_pendulums", 60.0)
+    pids_path = tmp_path / "pids.json"
+    before = set(Path(tempfile.gettempdir()).glob("nhpbc-launch-*"))
+    process = launcher(
+        str(path), "-o", str(tmp_path / "launch"), "--pid-file", str(pids_path), "--no-scene"
+    )
+    try:
+        pids = wait_for_file(pids_path, process)
+        created = set(Path(tempfile.gettempdir()).glob("nhpbc-launch-*")) - before
+        assert len(created) == 1, created  # the launcher's own folder: the check has a target
+        time.sleep(0.5)
+        process.kill()  # SIGKILL: the launcher cannot clean up
+        process.wait(timeout=10)
+        deadline = time.monotonic() + 20.0
+        while any(alive(pid) for pid in pids.values()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        process.kill()
+        process.wait()
+    assert not any(alive(pid) for pid in pids.values())
+    deadline = time.monotonic() + 5.0
+    while any(folder.exists() for folder in created) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(folder.exists() for folder in created)
+    assert not (tmp_path / "launch").exists()
+    assert not processes_mentioning(str(path))

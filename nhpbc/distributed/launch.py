@@ -223,7 +223,7 @@ def launch(
     Raises:
         AgentStartError: a process could not start (the others are stopped).
     """
-    from .process import read_part
+    from .process import LAUNCH_PREFIX, read_part
 
     names = [agent.name for agent in scenario.agents]
     for name in external:
@@ -240,7 +240,7 @@ def launch(
     numbers = (
         [ports + k for k in range(len(blocks))] if ports is not None else free_ports(len(blocks))
     )
-    staging = Path(tempfile.mkdtemp(prefix="nhpbc-launch-"))
+    staging = Path(tempfile.mkdtemp(prefix=LAUNCH_PREFIX))
     pool = [
         Worker(block, f"tcp/127.0.0.1:{port}", staging / f"process-{k}")
         for k, (block, port) in enumerate(zip(blocks, numbers, strict=True))

@@ -10,7 +10,8 @@ it saw: neighbours dropped, deadline misses, latencies).
 Under a launcher (``--lifeline``) it prints ``READY`` on stdout once its
 session is open, waits for a line ``START <wall-clock time>`` on stdin, and
 stops (exit 130) when its stdin closes, so that it never outlives the
-launcher.
+launcher; a launcher that was killed leaves its temporary folder to them,
+and the last of them to stop removes it (:func:`clean_orphaned`).
 """
 
 from __future__ import annotations
@@ -19,25 +20,58 @@ import _thread
 import json
 import pickle
 import sys
+import tempfile
 import threading
 from pathlib import Path
 from typing import Any
 
 from ..exceptions import ConfigurationError
 
+#: Set once the launcher's end of stdin has closed: the launcher is gone.
+_ORPHANED = threading.Event()
+
+#: Prefix of a launcher's temporary folder (:func:`nhpbc.distributed.launch.launch`).
+LAUNCH_PREFIX = "nhpbc-launch-"
+
 
 def _watch_stdin() -> None:
     """Interrupt the main thread when the launcher's end of stdin closes."""
     sys.stdin.read()
+    _ORPHANED.set()
     _thread.interrupt_main()
 
 
 def _await_start() -> float | None:
     line = sys.stdin.readline()
     if not line:  # the launcher went away before the start
+        _ORPHANED.set()
         raise KeyboardInterrupt()
     words = line.split()
     return float(words[1]) if len(words) > 1 and words[1] != "now" else None
+
+
+def clean_orphaned(output: Path) -> None:
+    """Remove this process's files from its dead launcher's folder, then the folder once empty.
+
+    A launcher that was killed (SIGKILL) cannot remove its folder; its agent
+    processes notice (their stdin closes) and each removes its own stderr
+    file ``<output>.stderr`` and its output folder, then the launcher's
+    folder if nothing else is left in it. Only a folder of the launcher's
+    own making is touched: ``output``'s parent must be named
+    ``nhpbc-launch-*`` and sit in the system's temporary directory.
+    """
+    folder = output.resolve().parent
+    if not folder.name.startswith(LAUNCH_PREFIX):
+        return
+    if folder.parent != Path(tempfile.gettempdir()).resolve():
+        return
+    for path in (output.with_name(output.name + ".stderr"), output / "part.pkl"):
+        path.unlink(missing_ok=True)
+    for path in (output, folder):
+        try:
+            path.rmdir()  # only when empty: anything else there stays
+        except OSError:
+            pass
 
 
 def read_part(folder: Path) -> Any:
@@ -79,6 +113,11 @@ def agent_command(args: Any) -> int:
                 return start
 
         part = run_agents(scenario, names, link, mode=args.mode, start=args.start_at, ready=ready)
+    except KeyboardInterrupt:
+        if args.lifeline and _ORPHANED.is_set():
+            link.close()
+            clean_orphaned(output)
+        raise
     finally:
         link.close()
     report = {
