@@ -8,8 +8,9 @@
    40 s, where the processes are not many more than the cores.
 2. **Real time at 100 Hz, 5 s.** A ring of differential drives (the team of
    bench_team.py): 20 robots as 20 processes, and 100 robots in
-   ``--workers 2``. Deadline misses (target under 1 % per process) and the
-   per-edge p99 latency, from each launch's summary.json.
+   ``--workers 2``, the latter also with ``--rt-priority 10`` (SCHED_FIFO)
+   where the system permits it. Deadline misses (target under 1 % per
+   process) and the per-edge p99 latency, from each launch's summary.json.
 3. **What one process costs per sample** (the reason for 2 on a small
    machine): the CPU time of one agent's loop at 100 Hz, fed by no
    neighbour, once paced by the wall clock (it sleeps between samples, as
@@ -106,7 +107,9 @@ def lockstep(folder: Path, repeats: int, path: Path, scenario: str) -> dict:
     }
 
 
-def realtime(folder: Path, n: int, workers: int | None, repeats: int) -> dict:
+def realtime(
+    folder: Path, n: int, workers: int | None, repeats: int, priority: int | None = None
+) -> dict:
     path = _ring_file(folder, n)
     runs = []
     for k in range(repeats):
@@ -114,6 +117,8 @@ def realtime(folder: Path, n: int, workers: int | None, repeats: int) -> dict:
         args = ["launch", str(path), "-o", str(out), "--mode", "realtime", *FLAGS]
         if workers:
             args += ["--workers", str(workers)]
+        if priority is not None:
+            args += ["--rt-priority", str(priority)]
         wall = _command(*args)
         network = json.loads((out / "summary.json").read_text(encoding="utf-8"))["network"]
         ratios = [a["deadline_miss_ratio"] for a in network["agents"].values()]
@@ -132,6 +137,7 @@ def realtime(folder: Path, n: int, workers: int | None, repeats: int) -> dict:
     return {
         "team": f"ring of {n} differential drives, 100 Hz, 5 s",
         "processes": workers or n,
+        "rt_priority": priority,
         "runs": runs,
         "target_under_1_percent": all(r["worst_process_miss_ratio"] < 0.01 for r in runs),
     }
@@ -229,6 +235,11 @@ def per_sample(folder: Path) -> dict:
     return result
 
 
+def _fifo_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
 def main() -> None:
     repeats = int(sys.argv[1]) if len(sys.argv) > 1 else 2
     with tempfile.TemporaryDirectory(prefix="bench-launch-") as tmp:
@@ -249,6 +260,9 @@ def main() -> None:
                 "valk2018_pendulums, 100 Hz, 40 s (4000 samples, one exchange each)",
             ),
             "realtime_100_workers_2": realtime(folder, 100, 2, max(repeats, 3)),
+            "realtime_100_workers_2_sched_fifo": realtime(folder, 100, 2, max(repeats, 3), 10)
+            if _fifo_permitted()
+            else None,
             "realtime_20_processes": realtime(folder, 20, None, repeats),
             "per_sample": per_sample(folder),
         }

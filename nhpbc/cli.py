@@ -182,6 +182,13 @@ def _parser() -> argparse.ArgumentParser:
         help="join a zenoh router (tcp/HOST:PORT) instead of peers on 127.0.0.1",
     )
     launch.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="realtime: run the agent processes under SCHED_FIFO at priority N (1-99; needs "
+        "root or CAP_SYS_NICE), so that other jobs on the machine do not delay their samples",
+    )
+    launch.add_argument(
         "--pid-file", type=Path, metavar="PATH", help="write {agent: pid} as JSON once all are up"
     )
     launch.add_argument(
@@ -224,6 +231,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     agent.add_argument("--client", action="store_true", help="be a client of a zenoh router")
     agent.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    agent.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="realtime: SCHED_FIFO at priority N (1-99; needs root or CAP_SYS_NICE)",
+    )
     agent.add_argument(
         "--start-at",
         type=float,
@@ -503,6 +516,9 @@ def _launch(args: argparse.Namespace) -> int:
         if not args.no_figures:
             from .viz.figures import draw_figures  # noqa: F401  (loaded now, used by _finish)
 
+    from .distributed.process import check_rt_priority
+
+    check_rt_priority(args.rt_priority, args.mode)
     scenario = load_scenario(args.scenario)
     check_distributable(scenario)
     output = args.output or Path("out") / scenario.name
@@ -518,6 +534,7 @@ def _launch(args: argparse.Namespace) -> int:
         ports=args.ports,
         external=tuple(args.external),
         quiet=args.quiet,
+        rt_priority=args.rt_priority,
     )
     parts = [w.part for w in run.workers if w.part is not None]
     dead = {name: w.outcome for w in run.workers if w.part is None for name in w.agents}
@@ -548,6 +565,7 @@ def _launch(args: argparse.Namespace) -> int:
             "endpoints": [] if args.connect else run.endpoints,
             "timeout_s": network_timeout(scenario),
             "launch_wall_time_s": run.wall_time,
+            "rt_priority": args.rt_priority,
             "dropped": sorted({n for p in parts for n in p.dropped}),
         },
     }

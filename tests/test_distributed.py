@@ -389,7 +389,14 @@ def test_bad_input_names_the_field(tmp_path, capsys):
     bad.write_text(sampled.read_text() + "network: {timeout: -1}\n", encoding="utf-8")
     assert main(["launch", str(bad), "-o", str(tmp_path / "e")]) == 2
     assert "network.timeout" in capsys.readouterr().err
-    assert not any(p.exists() for p in (tmp_path / x for x in "abcdef"))
+    for extra, says in (
+        (["--rt-priority", "0"], "--rt-priority: must be in 1..99"),
+        (["--rt-priority", "100"], "--rt-priority: must be in 1..99"),
+        (["--rt-priority", "5"], "--rt-priority: a scheduling priority only matters in real"),
+    ):
+        assert main(["launch", str(sampled), "-o", str(tmp_path / "g"), *extra]) == 2
+        assert says in capsys.readouterr().err
+    assert not any(p.exists() for p in (tmp_path / x for x in "abcdefg"))
 
 
 def test_a_neighbour_that_stops_sending_b_is_silent(tmp_path):
@@ -515,3 +522,46 @@ def test_a_killed_launcher_leaves_no_temporary_folder(tmp_path):
     assert not any(folder.exists() for folder in created)
     assert not (tmp_path / "launch").exists()
     assert not processes_mentioning(str(path))
+
+
+def _fifo_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _fifo_permitted(), reason="SCHED_FIFO is not permitted here")
+def test_realtime_agents_run_under_sched_fifo_when_asked(tmp_path):
+    path = scenario_copy(tmp_path, "valk2018_pendulums", 2.0)
+    out, pids_path = tmp_path / "launch", tmp_path / "pids.json"
+    process = launcher(
+        str(path), "-o", str(out), "--mode", "realtime", "--rt-priority", "3",
+        "--pid-file", str(pids_path), "--quiet", "--no-figures", "--no-scene",
+    )  # fmt: skip
+    try:
+        pids = wait_for_file(pids_path, process)
+        policies = {name: os.sched_getscheduler(pid) for name, pid in pids.items()}
+        priorities = {name: os.sched_getparam(pid).sched_priority for name, pid in pids.items()}
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode in (0, 1), stderr
+    assert set(policies.values()) == {os.SCHED_FIFO}
+    assert set(priorities.values()) == {3}
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["distributed"]["rt_priority"] == 3
+    assert not any(alive(pid) for pid in pids.values())
+
+
+def test_rt_priority_that_the_system_refuses_names_the_fix(monkeypatch):
+    from nhpbc.distributed.process import use_rt_priority
+    from nhpbc.exceptions import ConfigurationError
+
+    def refuse(*_args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    with pytest.raises(ConfigurationError) as caught:
+        use_rt_priority(10)
+    assert caught.value.field == "--rt-priority"
+    assert "CAP_SYS_NICE" in str(caught.value)

@@ -205,6 +205,7 @@ def launch(
     ports: int | None = None,
     external: tuple[str, ...] = (),
     quiet: bool = True,
+    rt_priority: int | None = None,
 ) -> Launch:
     """Run ``scenario`` as agent processes and collect their parts (module docstring).
 
@@ -219,6 +220,7 @@ def launch(
         external: agents hosted elsewhere (``nhpbc agent`` on another
             computer, or a program of your own): not started here, waited for.
         quiet: do not print the endpoints.
+        rt_priority: realtime: the agent processes' SCHED_FIFO priority (None: normal).
 
     Raises:
         AgentStartError: a process could not start (the others are stopped).
@@ -265,6 +267,8 @@ def launch(
                 "--lifeline",
                 "--quiet",
             ]
+            if rt_priority is not None:
+                command += ["--rt-priority", str(rt_priority)]
             if connect is not None:
                 command += ["--connect", connect, "--client"]
             else:

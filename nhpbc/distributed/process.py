@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import _thread
 import json
+import os
 import pickle
 import sys
 import tempfile
@@ -74,6 +75,49 @@ def clean_orphaned(output: Path) -> None:
             pass
 
 
+def check_rt_priority(priority: int | None, mode: str) -> None:
+    """Refuse an ``--rt-priority`` that is out of range or given in lockstep.
+
+    Raises:
+        ConfigurationError: naming ``--rt-priority``.
+    """
+    if priority is None:
+        return
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if not low <= priority <= high:
+        raise ConfigurationError(
+            "--rt-priority", f"must be in {low}..{high}, got {priority}", "e.g. --rt-priority 10"
+        )
+    if mode != "realtime":
+        raise ConfigurationError(
+            "--rt-priority",
+            "a scheduling priority only matters in real time (lockstep waits for its neighbours)",
+            "add --mode realtime, or leave --rt-priority out",
+        )
+
+
+def use_rt_priority(priority: int) -> None:
+    """Put this process under SCHED_FIFO at ``priority`` (before its zenoh session opens).
+
+    Threads inherit the policy when they are created, so zenoh's runtime
+    threads and the loop's own run under it too. The kernel keeps 5 % of
+    each second for other tasks (``sched_rt_runtime_us``), so a team that
+    needs more CPU than the machine has cannot lock it up.
+
+    Raises:
+        ConfigurationError: the system does not permit it (naming the fix).
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as error:
+        raise ConfigurationError(
+            "--rt-priority",
+            f"SCHED_FIFO at priority {priority} is not permitted here ({error.strerror})",
+            "run as root, grant CAP_SYS_NICE, or raise the rtprio limit (ulimit -r); "
+            "or leave --rt-priority out",
+        ) from None
+
+
 def read_part(folder: Path) -> Any:
     """The :class:`~nhpbc.distributed.agent_loop.Part` that ``nhpbc agent`` wrote in ``folder``."""
     with open(folder / "part.pkl", "rb") as stream:
@@ -101,6 +145,9 @@ def agent_command(args: Any) -> int:
         raise ConfigurationError("--name", "name at least one agent of the scenario")
     output = args.output or Path("out") / f"{scenario.name}-{names[0]}"
     check_output(output)
+    check_rt_priority(args.rt_priority, args.mode)
+    if args.rt_priority is not None:
+        use_rt_priority(args.rt_priority)
     link = ZenohLink(scenario.name, args.listen or [], args.connect or [], client=args.client)
     try:
         ready = None
