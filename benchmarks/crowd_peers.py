@@ -179,7 +179,14 @@ def run_orca(name: str) -> dict:
             for i in range(count):
                 simulator.set_agent_position(i, (float(point[i, 0]), float(point[i, 1])))
                 simulator.set_agent_velocity(i, (float(velocity[i, 0]), float(velocity[i, 1])))
-                to_goal = goals[i] - point[i]
+                # The goal is the axle's (the scenario's s*, where arrival is
+                # measured), not the tracked point's: steering the point to
+                # s* leaves the axle LOOKAHEAD short of it, outside a 2 cm
+                # tolerance for ever (the bug that gave ORCA 0/8 and 0/4).
+                # Commanding the point's velocity from the axle's error,
+                # ṗ = v_pref(s* - s), puts the point at s* + LOOKAHEAD·heading
+                # at rest: the axle on the goal.
+                to_goal = goals[i] - q[i, :2]
                 distance = float(np.linalg.norm(to_goal))
                 speed = min(MAX_SPEED, distance / SLOWDOWN)
                 pref = to_goal / distance * speed if distance > 1e-9 else np.zeros(2)

@@ -43,6 +43,7 @@ from .broadphase import candidate_pairs
 from .distance import DistanceBackend
 from .geometry import AgentGeometry, PlanarBodyGeometry
 from .planar_distance import PieceDistances, PlanarPieces, piece_distances
+from .reciprocal import ReciprocalShaping
 
 Array = npt.NDArray[np.float64]
 
@@ -205,6 +206,7 @@ class Avoidance:
         circulation: float = 0.0,
         tank_energy: float = 0.0,
         circulating: Sequence[bool] | None = None,
+        reciprocal: ReciprocalShaping | None = None,
     ) -> None:
         """Build the sensing layer.
 
@@ -225,6 +227,9 @@ class Avoidance:
             tank_energy: T₀ [J], each circulating agent's energy tank at the start.
             circulating: which agents get the circulation force (default all
                 planar bases).
+            reciprocal: the shaped ORCA reference of wheeled agents
+                (:class:`~nhpbc.collision.reciprocal.ReciprocalShaping`), paid
+                from the same kind of tank (``tank_energy``); None: none.
             batched_narrow_phase: wheeled bases' piece pairs get closed-form
                 distances, all pairs at once
                 (:mod:`nhpbc.collision.planar_distance`), and the backend only
@@ -255,7 +260,9 @@ class Avoidance:
         self.batched_narrow_phase = bool(batched_narrow_phase)
         if not (np.isfinite(circulation) and circulation >= 0.0):
             raise ValueError(f"circulation must be a number >= 0, got {circulation}")
-        if circulation and not (np.isfinite(tank_energy) and tank_energy > 0.0):
+        if (circulation or reciprocal is not None) and not (
+            np.isfinite(tank_energy) and tank_energy > 0.0
+        ):
             raise ValueError(f"tank_energy must be a positive number, got {tank_energy}")
         self.circulation = float(circulation)
         self.tank_capacity = float(tank_energy)
@@ -263,6 +270,15 @@ class Avoidance:
         if circulating is None:
             circulating = [isinstance(g, PlanarBodyGeometry) for g in self.geometries]
         self.circulating = np.asarray(circulating, dtype=bool)
+        self.reciprocal = reciprocal
+        if reciprocal is not None:
+            self.circulating[reciprocal.rows] = True  # their tanks pay for the shaping
+        #: The held shaping force of the reciprocal reference, planar (newtons), [N, 2].
+        self.shaping_force = np.zeros((count, 2))
+        #: Its safe velocities v_safe, planar [N, 2] (m/s).
+        self.safe_velocity = np.full((count, 2), np.nan)
+        self._allowed: npt.NDArray[np.bool_] | None = None
+        self._shaping_held = False
         #: T_i, the energy each agent's circulation may still inject [J].
         self.tank = np.where(self.circulating, self.tank_capacity, 0.0)
         #: The circulation force each agent was last given, planar (newtons), [N, 2].
@@ -298,6 +314,9 @@ class Avoidance:
         self.contacts = []
         self.pair_evaluations = 0
         self.arrays = RepulsionArrays.zeros(len(self.names), self._width)
+        self.shaping_force[:] = 0.0
+        self.safe_velocity[:] = np.nan
+        self._shaping_held = False
         for repulsion in self._repulsions:
             if repulsion is not None:
                 repulsion.clear()
@@ -676,8 +695,8 @@ class Avoidance:
         """
         contacts = self.sense(qs, qdots, margin)
         self.arrays = self._accumulate(contacts)
-        if self.circulation:
-            self._circulate(qs, advance)
+        if self.circulation or self.reciprocal is not None:
+            self._circulate(qs, advance, qdots)
         writes = self._reacting.copy()
         skipped = np.fromiter(skip, dtype=np.int64)
         writes[skipped] = False
@@ -685,20 +704,26 @@ class Avoidance:
             self.write_repulsion(i, qs[i])
         return contacts
 
-    def _circulate(self, qs: Sequence[Array], advance: bool) -> None:
-        r"""Add the circulation force to the planar rows of the repulsion, drawn from a tank.
+    def _circulate(
+        self, qs: Sequence[Array], advance: bool, qdots: Sequence[Array] | None = None
+    ) -> None:
+        r"""Add the circulation force and the shaped reference to the planar rows, from a tank.
 
-        Agent i is pushed along its saturated repulsion turned 90° to the
-        left (to the right of the other robot, seen from i, when it is
-        ahead): F_c,i = -σ_i κ E ∂U_s,i/∂s with E = [[0, -1], [1, 0]], in both
-        the translation's and the steering term's gradient, so that the
-        robot also turns into it. F_c is not a gradient: it can inject
-        energy. Each agent's tank T_i pays for it: at every sample,
-        T_i -= F_c,i · Δs_i (the work of the force held since the last
-        sample), and σ_i = clip(T_i / (0.1 T₀), 0, 1) switches the force off
-        as the tank empties; T_i never exceeds T₀ (energy the force takes out
-        refills it up to there). So H_d,i + T_i does not rise where H_d,i alone
-        would not (docs/theory.md §10.8).
+        Circulation: agent i is pushed along its saturated repulsion turned
+        90° to the left (to the right of the other robot, seen from i, when
+        it is ahead): F_c,i = -σ_i κ E ∂U_s,i/∂s with E = [[0, -1], [1, 0]],
+        in both the translation's and the steering term's gradient, so that
+        the robot also turns into it. Reciprocal reference (``reciprocal``):
+        the shaping term w_i of
+        :class:`~nhpbc.collision.reciprocal.ReciprocalShaping`, computed at
+        each sample and held, enters both gradients as σ_i w_i (force
+        -σ_i w_i). Neither force is a gradient: they can inject energy. Each
+        agent's tank T_i pays for them: at every sample, T_i -= F_i · Δs_i
+        (the work of the forces held since the last sample), and
+        σ_i = clip(T_i / (0.1 T₀), 0, 1) switches them off as the tank
+        empties; T_i never exceeds T₀ (energy the forces take out refills it
+        up to there). So H_d,i + T_i does not rise where H_d,i alone would not
+        (docs/theory.md §10.8, §10.9).
         """
         rows = np.flatnonzero(self.circulating)
         if isinstance(qs, AgentRows):
@@ -707,16 +732,57 @@ class Avoidance:
             position = np.array([np.asarray(qs[i])[:2] for i in rows.tolist()]).reshape(-1, 2)
         if advance:
             if self._tank_position is not None:
-                work = np.sum(self.circulation_force[rows] * (position - self._tank_position), 1)
+                force = self.circulation_force[rows] + self.shaping_force[rows]
+                work = np.sum(force * (position - self._tank_position), 1)
                 self.tank[rows] = np.clip(self.tank[rows] - work, 0.0, self.tank_capacity)
             self._tank_position = position.copy()
-        gate = np.clip(self.tank[rows] / (0.1 * self.tank_capacity), 0.0, 1.0)
+        gate = np.clip(self.tank / (0.1 * self.tank_capacity), 0.0, 1.0)
         arrays = self.arrays
-        g = arrays.steering_gradient[rows, :2]
-        turned = (self.circulation * gate)[:, None] * np.column_stack([-g[:, 1], g[:, 0]])
-        arrays.gradient[rows, :2] += turned
-        arrays.steering_gradient[rows, :2] += turned
-        self.circulation_force[rows] = -turned
+        if self.circulation:
+            g = arrays.steering_gradient[rows, :2]
+            turned = (self.circulation * gate[rows])[:, None] * np.column_stack([-g[:, 1], g[:, 0]])
+            arrays.gradient[rows, :2] += turned
+            arrays.steering_gradient[rows, :2] += turned
+            self.circulation_force[rows] = -turned
+        shaping = self.reciprocal
+        if shaping is None:
+            return
+        if advance or not getattr(self, "_shaping_held", False):
+            self._shape(shaping, qs, qdots, gate)
+        w = -self.shaping_force[shaping.rows]
+        arrays.gradient[shaping.rows, :2] += w
+        arrays.steering_gradient[shaping.rows, :2] += w
+
+    def _shape(
+        self,
+        shaping: ReciprocalShaping,
+        qs: Sequence[Array],
+        qdots: Sequence[Array] | None,
+        gate: Array,
+    ) -> None:
+        """Compute and hold the reciprocal reference's force (:meth:`_circulate`)."""
+        planar = shaping.planar
+        if isinstance(qs, AgentRows):
+            q = qs.array[planar, :3]
+        else:
+            q = np.array([np.asarray(qs[i])[:3] for i in planar.tolist()]).reshape(-1, 3)
+        if qdots is None:
+            velocity = np.zeros((planar.size, 2))
+        elif isinstance(qdots, AgentRows):
+            velocity = qdots.array[planar, :2]
+        else:
+            velocity = np.array([np.asarray(qdots[i])[:2] for i in planar.tolist()]).reshape(-1, 2)
+        if self._allowed is None:
+            index = {int(j): k for k, j in enumerate(planar)}
+            allowed = np.ones((planar.size, planar.size), dtype=bool)
+            for a, b in self.excluded:
+                if a in index and b in index:
+                    allowed[index[a], index[b]] = allowed[index[b], index[a]] = False
+            self._allowed = allowed
+        w, v_safe = shaping.compute_shaping(q[:, :2], velocity, self._allowed)
+        self.shaping_force[shaping.rows] = -gate[shaping.rows, None] * w
+        self.safe_velocity[shaping.rows] = v_safe
+        self._shaping_held = True
 
     def write_repulsion(self, i: int, q: Array) -> None:
         """Write agent i's :class:`RepulsionPotential` at ``q`` from :attr:`arrays`.

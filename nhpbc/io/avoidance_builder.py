@@ -17,6 +17,7 @@ import numpy as np
 
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
+from ..collision.reciprocal import ReciprocalShaping, footprint_radius
 from ..collision.geometry import (
     AgentGeometry,
     MappedGeometry,
@@ -84,6 +85,55 @@ def _geometry(
     )
 
 
+def _reciprocal(
+    spec: AvoidanceSpec,
+    agents: Sequence[Agent],
+    geometries: Sequence[AgentGeometry],
+    wheeled: Sequence[bool],
+    control_rate: float | None,
+) -> ReciprocalShaping:
+    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.9)."""
+    settings = spec.reciprocal
+    assert settings is not None and control_rate is not None  # checked by the caller
+    planar = [i for i, g in enumerate(geometries) if isinstance(g, PlanarBodyGeometry)]
+    rows, goals, weights, damping = [], [], [], []
+    for i in planar:
+        controller = agents[i].controller
+        goal = getattr(controller, "goal_s", None)
+        if not wheeled[i] or goal is None or np.size(goal) != 2:
+            continue
+        model = agents[i].model
+        B = controller.reduced_damping(model.reduce(np.zeros(model.n), np.zeros(model.n - model.k)))
+        rows.append(i)
+        goals.append(np.asarray(goal, dtype=float))
+        weights.append(np.asarray(controller.Q_s, dtype=float))
+        damping.append(float(B[0, 0]))
+    if not rows:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "no agent is a reacting wheeled base with a planar goal (pcd_ida_pbc with goal.s)",
+            "remove reciprocal, or give the wheeled agents pcd_ida_pbc controllers",
+        )
+    radius = [
+        footprint_radius(geometries[i]) + 0.5 * spec.safety_margin + settings.inflation
+        for i in planar
+    ]
+    return ReciprocalShaping(
+        rows,
+        np.array(goals),
+        np.array(weights),
+        np.array(damping),
+        np.array(radius),
+        planar,
+        settings.time_horizon,
+        settings.neighbour_distance,
+        settings.neighbours,
+        settings.max_speed,
+        settings.tie_break,
+        1.0 / float(control_rate),
+    )
+
+
 def build_avoidance(
     spec: AvoidanceSpec,
     agents: Sequence[Agent],
@@ -129,6 +179,19 @@ def build_avoidance(
                 f"must be a positive number of newtons or 'auto', got {spec.steering_limit}",
                 "e.g. auto, or 15.0",
             )
+    if spec.reciprocal is not None and control_rate is None:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "the shaped reference is computed and its tank charged once per control sample, "
+            "and the run is continuous",
+            "set control_rate, or remove reciprocal",
+        )
+    if spec.reciprocal is not None and spec.circulation is not None:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "reciprocal and circulation both draw on the agents' energy tanks",
+            "use one of them (remove circulation or reciprocal)",
+        )
     if spec.circulation is not None and control_rate is None:
         raise ConfigurationError(
             "avoidance.circulation",
@@ -175,6 +238,19 @@ def build_avoidance(
         else:
             geometries.append(_geometry(agent, f"agents[{i}].model", backend, templates))
         reacting.append(spec.enabled and (override is None or override.react))
+    circulating = [
+        reacting[i]
+        and getattr(agent.controller, "wheeled_avoidance", False)
+        and isinstance(geometries[i], PlanarBodyGeometry)
+        for i, agent in enumerate(agents)
+    ]
+    reciprocal = None
+    if spec.reciprocal is not None:
+        reciprocal = _reciprocal(spec, agents, geometries, circulating, control_rate)
+        circulating = [False] * len(agents)
+    tank = spec.circulation.tank if spec.circulation is not None else None
+    if spec.reciprocal is not None:
+        tank = spec.reciprocal.tank
     avoidance = Avoidance(
         names,
         geometries,
@@ -184,13 +260,9 @@ def build_avoidance(
         exclude=[(a, b) for a, b in spec.exclude],
         report_distance=spec.report_distance,
         circulation=0.0 if spec.circulation is None else spec.circulation.gain,
-        tank_energy=0.0 if spec.circulation is None else spec.circulation.tank,
-        circulating=[
-            reacting[i]
-            and getattr(agent.controller, "wheeled_avoidance", False)
-            and isinstance(geometries[i], PlanarBodyGeometry)
-            for i, agent in enumerate(agents)
-        ],
+        tank_energy=0.0 if tank is None else tank,
+        circulating=circulating,
+        reciprocal=reciprocal,
     )
     repulsions: list[RepulsionPotential | None] = []
     for i, agent in enumerate(agents):

@@ -661,6 +661,36 @@ class CirculationSpec(_Strict):
     )
 
 
+class ReciprocalSpec(_Strict):
+    """The reciprocal-velocity-obstacle reference of wheeled agents (docs/theory.md §10.9)."""
+
+    tank: float = Field(
+        gt=0,
+        description="T₀ [J]: the energy the shaping force may inject into each robot (refilled, "
+        "up to T₀, by the energy it takes out)",
+    )
+    time_horizon: float = Field(
+        2.0, gt=0, description="τ [s]: velocities that collide within τ are excluded"
+    )
+    neighbour_distance: float = Field(
+        3.0, gt=0, description="sensing range of the construction [m] (axle to axle)"
+    )
+    neighbours: int = Field(10, ge=1, le=64, description="the most neighbours a robot considers")
+    max_speed: float = Field(
+        0.8, gt=0, description="v_max [m/s] of the preferred and safe velocities"
+    )
+    tie_break: float = Field(
+        0.2,
+        ge=0,
+        le=1.5708,
+        description="β [rad]: a robot whose preferred velocity is excluded aims β to the right of "
+        "it (breaks exactly symmetric jams)",
+    )
+    inflation: float = Field(
+        0.0, ge=0, description="added to each robot's disc radius (footprint + half the margin) [m]"
+    )
+
+
 class AvoidanceSpec(_Strict):
     """Artificial potential fields on the distances between the agents' URDF geometry."""
 
@@ -719,6 +749,12 @@ class AvoidanceSpec(_Strict):
         "on the right), paid from an energy tank per agent so that H_d + tank does not rise "
         "(sampled runs only); frees robots that the fields hold in balance, but can push robots "
         "into each other when the field is weak against it (docs/known_limits.md)",
+    )
+    reciprocal: ReciprocalSpec | None = Field(
+        None,
+        description="wheeled agents with a goal: the goal force is turned toward an ORCA safe "
+        "velocity among the others (a shaped reference inside IDA-PBC), paid from an energy tank "
+        "per agent so that H_d + tank does not rise (sampled runs only)",
     )
     exclude: list[list[str]] = Field(
         default_factory=list,

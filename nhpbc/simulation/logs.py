@@ -85,7 +85,7 @@ class Recorder:
             self.edge_errors = np.empty((rows, len(graph.edges)))
         self.min_distance = np.full(rows, np.inf)
         self.pair_logs: dict[tuple[int, int], Array] = {}
-        circulating = team.avoidance is not None and team.avoidance.circulation > 0.0
+        circulating = team.avoidance is not None and team.avoidance.tank_capacity > 0.0
         self.tank = np.full((rows, len(team.agents)), np.nan) if circulating else None
 
     @property
