@@ -42,6 +42,7 @@ from .models import (
 from .potentials import (
     FramePositionPotential,
     Potential,
+    CappedQuadraticPotential,
     QuadraticPotential,
     SteeringPotential,
     SumPotential,
@@ -80,6 +81,7 @@ __all__ = [
     "PcdController",
     "PcdModel",
     "Potential",
+    "CappedQuadraticPotential",
     "QuadraticPotential",
     "ReducedState",
     "SimulationOptions",

@@ -779,7 +779,7 @@ class Avoidance:
                 if a in index and b in index:
                     allowed[index[a], index[b]] = allowed[index[b], index[a]] = False
             self._allowed = allowed
-        w, v_safe = shaping.compute_shaping(q[:, :2], velocity, self._allowed)
+        w, v_safe = shaping.compute_shaping(q, velocity, self._allowed)
         self.shaping_force[shaping.rows] = -gate[shaping.rows, None] * w
         self.safe_velocity[shaping.rows] = v_safe
         self._shaping_held = True

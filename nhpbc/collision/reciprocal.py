@@ -269,39 +269,42 @@ def _rotate(v: Array, angle: float) -> Array:
 class ReciprocalShaping:
     r"""The shaped reference of wheeled agents: their goal force turned toward an ORCA velocity.
 
-    For each shaped agent i (docs/theory.md §10.9), with g_i = Q_s,i (s_i - s*_i)
-    the goal potential's gradient and B_s,i its translational damping:
+    For each shaped agent i (docs/theory.md §10.9), with g_i = ∂V_ds,i/∂s the
+    gradient of its capped goal potential (‖g_i‖ ≤ G_i,
+    :class:`~nhpbc.potentials.CappedQuadraticPotential`) and B_s,i its
+    translational damping:
 
-    - preferred velocity v_pref,i = -g_i / α_i, α_i = max(B_s,i, ‖g_i‖ / v_max)
-      (the law's own terminal velocity -g_i / B_s,i, capped at v_max);
+    - preferred velocity v_pref,i = -g_i / B_s,i, the law's own terminal
+      velocity (‖v_pref,i‖ < v_max,i = G_i / B_s,i);
     - safe velocity v_safe,i: the ORCA velocity of the disc about s_i
-      (:func:`half_planes`, :func:`safe_velocity`) closest to v_pref,i
-      turned by the tie-break angle β to the right where some half-plane
-      excludes v_pref,i (an exactly symmetric crowd otherwise has the
-      symmetric optimum v = 0);
-    - shaping term w_i = -B_s,i v_safe,i - g_i, added to ∂V_d/∂s of the
-      translation and of the steering term, so that g_i + w_i = -B_s,i v_safe,i:
-      the robot is pushed along, and turned toward, the safe velocity, which
-      is its terminal velocity under the damping B_s,i. With no neighbour
-      in range, v_safe,i = v_pref,i and g_i + w_i = (B_s,i / α_i) g_i: the
-      goal pull, capped at B_s,i v_max (for Q_s = c I the gradient of a
-      Huber potential of ‖s - s*‖).
+      (:func:`half_planes`, :func:`safe_velocity`, speed bound v_max,i)
+      closest to v_pref,i turned by the tie-break angle β to the right,
+      where some half-plane excludes v_pref,i (an exactly symmetric crowd
+      otherwise has the symmetric optimum, often v = 0); v_pref,i itself
+      where none does;
+    - shaping term w_i = B_s,i (v_pref,i - v_safe,i), added to ∂V_d/∂s of
+      the translation and of the steering term, so that
+      g_i + w_i = -B_s,i v_safe,i: the robot is pushed along, and turned
+      toward, the safe velocity, which is its terminal velocity under the
+      damping B_s,i. ‖w_i‖ ≤ 2 G_i, and w_i = 0 when no neighbour's
+      half-plane excludes v_pref,i: the law is then the goal law itself.
 
-    w_i is computed once per control sample and held; the work of the force
+    w_i is computed once per control sample and held (within a sample the
+    closed loop is the IDA-PBC law of V_d + w_iᵀ s); the work of the force
     -w_i is paid from the agent's energy tank (:class:`Avoidance`).
 
     Args:
         rows: team indices of the shaped agents [M].
-        goal: s*_i [M, 2] (m).
-        weight: Q_s,i [M, 2, 2] (N/m).
+        goal: their goal potentials V_ds,i stacked into one
+            (:func:`nhpbc.batching.stack`), evaluated at q [M, n].
         damping: B_s,i [M] (N s/m).
+        limit: G_i [M] (N).
         radius: disc radius of every planar agent of the team [P] (m), about
             its axle midpoint.
         planar: team indices of every planar agent [P] (the discs ORCA sees).
         horizon: τ [s].
         neighbour_distance: sensing range of the construction [m].
         neighbours: K, the most neighbours considered.
-        max_speed: v_max [m/s].
         tie_break: β [rad], ≥ 0.
         period: the control period T [s] (the held force's duration).
     """
@@ -309,50 +312,48 @@ class ReciprocalShaping:
     def __init__(
         self,
         rows: npt.ArrayLike,
-        goal: Array,
-        weight: Array,
+        goal: Any,
         damping: Array,
+        limit: Array,
         radius: Array,
         planar: npt.ArrayLike,
         horizon: float,
         neighbour_distance: float,
         neighbours: int,
-        max_speed: float,
         tie_break: float,
         period: float,
     ) -> None:
         self.period = float(period)
         self.rows = np.asarray(rows, dtype=np.int64)
         self.planar = np.asarray(planar, dtype=np.int64)
-        self.goal = np.asarray(goal, dtype=float).reshape(-1, 2)
-        self.weight = np.asarray(weight, dtype=float).reshape(-1, 2, 2)
+        self.goal = goal
         self.damping = np.asarray(damping, dtype=float).reshape(-1)
+        self.max_speed = np.asarray(limit, dtype=float).reshape(-1) / self.damping
         self.radius = np.asarray(radius, dtype=float).reshape(-1)
         self.horizon = float(horizon)
         self.neighbour_distance = float(neighbour_distance)
         self.neighbours = int(neighbours)
-        self.max_speed = float(max_speed)
         self.tie_break = float(tie_break)
         #: Where each shaped agent sits among the planar ones [M].
         position = {int(j): k for k, j in enumerate(self.planar)}
         self._in_planar = np.array([position[int(i)] for i in self.rows], dtype=np.int64)
 
-    def preferred(self, s: Array) -> tuple[Array, Array]:
-        """v_pref [M, 2] and α [M] at the shaped agents' positions s [M, 2]."""
-        g = np.einsum("...ij,...j->...i", self.weight, s - self.goal)
-        alpha = np.maximum(self.damping, np.linalg.norm(g, axis=-1) / self.max_speed)
-        return -g / alpha[:, None], alpha
+    def preferred(self, q: Array) -> Array:
+        """v_pref [M, 2] at the shaped agents' configurations q [M, n]."""
+        g = self.goal.compute_gradient(q)[..., :2]
+        return -g / self.damping[:, None]  # type: ignore[no-any-return]
 
     def compute_shaping(
         self,
-        position: Array,
+        q: Array,
         velocity: Array,
         allowed: npt.NDArray[np.bool_] | None = None,
     ) -> tuple[Array, Array]:
-        """w [M, 2] and v_safe [M, 2] from every planar agent's position and velocity [P, 2].
+        """w [M, 2] and v_safe [M, 2] from every planar agent's q [P, n] and velocity [P, 2].
 
         ``allowed`` [P, P]: pairs that may see each other (exclusions).
         """
+        position = q[:, :2]
         lines = half_planes(
             position,
             velocity,
@@ -365,12 +366,11 @@ class ReciprocalShaping:
         )
         own = self._in_planar
         lines = HalfPlanes(lines.point[own], lines.direction[own], lines.active[own])
-        v_pref, alpha = self.preferred(position[own])
+        v_pref = self.preferred(q[own])
         excluded = np.any(
             lines.active & (_det(lines.direction, lines.point - v_pref[:, None, :]) > 0.0), axis=1
         )
         aim = np.where(excluded[:, None], _rotate(v_pref, -self.tie_break), v_pref)
-        v_safe = safe_velocity(lines, aim, np.full(own.size, self.max_speed))
+        v_safe = safe_velocity(lines, aim, self.max_speed)
         v_safe = np.where(excluded[:, None], v_safe, v_pref)
-        g = -alpha[:, None] * v_pref
-        return -self.damping[:, None] * v_safe - g, v_safe
+        return self.damping[:, None] * (v_pref - v_safe), v_safe

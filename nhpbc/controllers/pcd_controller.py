@@ -45,7 +45,7 @@ from ..linalg import mtv, mv, quadratic
 from ..models.model import ReducedState
 from ..models.pcd_model import PcdModel
 from ..potentials.potential import Potential, SumPotential
-from ..potentials.quadratic_potential import QuadraticPotential
+from ..potentials.quadratic_potential import CappedQuadraticPotential, QuadraticPotential
 from ..potentials.steering_potential import SteeringPotential
 from .controller import Array, GoalError
 from .ida_pbc import IdaPbcController
@@ -289,6 +289,7 @@ class PcdController(IdaPbcController):
         J_r: npt.ArrayLike | None = None,
         switch: BranchSwitch | None = None,
         stall_escape: StallEscape | None = None,
+        goal_force_limit: float | None = None,
         field: str = "controller",
         model_field: str = "model",
     ) -> None:
@@ -309,6 +310,10 @@ class PcdController(IdaPbcController):
             J_r: skew block of J for ṙ; default zero.
             switch: branch-switch thresholds.
             stall_escape: enable the re-aim remedy; None disables it.
+            goal_force_limit: G [N]: V_ds is the pseudo-Huber potential whose
+                force never exceeds G
+                (:class:`~nhpbc.potentials.CappedQuadraticPotential`); None:
+                the quadratic V_ds of the paper.
             field: prefix of error messages (the YAML path of this controller).
             model_field: name of the model in error messages.
         """
@@ -362,7 +367,20 @@ class PcdController(IdaPbcController):
         self._stall_rate = 1e300
         self._reaim_contraction = 1.0
         self.field = field
-        V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
+        self.goal_force_limit = (
+            None
+            if goal_force_limit is None
+            else check_positive(goal_force_limit, f"{field}.goal_force_limit")
+        )
+        V_ds: QuadraticPotential = (
+            QuadraticPotential(self.Q_s, self.goal_s, range(n_s), model.n)
+            if goal_force_limit is None
+            else CappedQuadraticPotential(
+                self.Q_s, self.goal_s, range(n_s), model.n, float(goal_force_limit)
+            )
+        )
+        #: V_ds, the goal potential (its gradient is the preferred force of §10.9).
+        self.goal_potential = V_ds
         super().__init__(
             model,
             SumPotential([V_ds, SteeringPotential(model, V_ds, self.Q_r)]),
@@ -396,6 +414,8 @@ class PcdController(IdaPbcController):
             return
         if not np.allclose(self.Q_s, self.Q_s[0, 0] * np.eye(model.n_s)):
             return
+        if self.goal_force_limit is not None:
+            return  # the argument needs ‖g‖² = 2 c V_ds, which a capped V_ds breaks
         gamma = (
             float(np.min(np.linalg.eigvalsh(self.Q_r)))
             * float(self.Q_s[0, 0])
@@ -466,7 +486,7 @@ class PcdController(IdaPbcController):
         self._energy_exit = False
         if self.stall_escape is not None:
             self._stall_rate = 1e300
-        V_ds = QuadraticPotential(self.Q_s, self.goal_s, range(self.pcd_model.n_s), self.model.n)
+        V_ds = self.goal_potential
         # The full field acts on the translation; the steering term sees its
         # saturated form U_s (RepulsivePotential.compute_steering_terms).
         steering = getattr(repulsion, "steering", repulsion)

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
+from ..batching import Unstackable, stack
 from ..collision.reciprocal import ReciprocalShaping, footprint_radius
 from ..collision.geometry import (
     AgentGeometry,
@@ -92,43 +93,62 @@ def _reciprocal(
     wheeled: Sequence[bool],
     control_rate: float | None,
 ) -> ReciprocalShaping:
-    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.9)."""
+    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.9).
+
+    Raises:
+        ConfigurationError: no such agent, or one whose law has no
+            ``goal_force_limit`` (the shaping force is bounded by it).
+    """
     settings = spec.reciprocal
-    assert settings is not None and control_rate is not None  # checked by the caller
+    if settings is None or control_rate is None:
+        raise ValueError("reciprocal needs its settings and a control rate")  # caller checks
     planar = [i for i, g in enumerate(geometries) if isinstance(g, PlanarBodyGeometry)]
-    rows, goals, weights, damping = [], [], [], []
+    rows, goals, damping, limits = [], [], [], []
     for i in planar:
         controller = agents[i].controller
         goal = getattr(controller, "goal_s", None)
         if not wheeled[i] or goal is None or np.size(goal) != 2:
             continue
+        if getattr(controller, "goal_force_limit", None) is None:
+            raise ConfigurationError(
+                f"agents[{i}].controller.goal_force_limit",
+                "avoidance.reciprocal shapes the goal force, which must be bounded",
+                "set goal_force_limit, e.g. B_s × 0.9 m/s (the law's top speed × damping)",
+            )
         model = agents[i].model
         B = controller.reduced_damping(model.reduce(np.zeros(model.n), np.zeros(model.n - model.k)))
         rows.append(i)
-        goals.append(np.asarray(goal, dtype=float))
-        weights.append(np.asarray(controller.Q_s, dtype=float))
+        goals.append(controller.goal_potential)
         damping.append(float(B[0, 0]))
+        limits.append(float(controller.goal_force_limit))
     if not rows:
         raise ConfigurationError(
             "avoidance.reciprocal",
             "no agent is a reacting wheeled base with a planar goal (pcd_ida_pbc with goal.s)",
             "remove reciprocal, or give the wheeled agents pcd_ida_pbc controllers",
         )
+    try:
+        goal = stack(goals)
+    except Unstackable as error:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "the shaped agents' goal potentials differ in structure",
+            "give every wheeled agent the same kind of pcd_ida_pbc goal",
+        ) from error
     radius = [
         footprint_radius(geometries[i]) + 0.5 * spec.safety_margin + settings.inflation
         for i in planar
     ]
     return ReciprocalShaping(
         rows,
-        np.array(goals),
-        np.array(weights),
+        goal,
         np.array(damping),
+        np.array(limits),
         np.array(radius),
         planar,
         settings.time_horizon,
         settings.neighbour_distance,
         settings.neighbours,
-        settings.max_speed,
         settings.tie_break,
         1.0 / float(control_rate),
     )

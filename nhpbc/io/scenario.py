@@ -826,6 +826,7 @@ def build_controller(
                 reduced_damping=spec.reduced_damping,
                 J_s=spec.J_s,
                 J_r=spec.J_r,
+                goal_force_limit=spec.goal_force_limit,
                 switch=_scoped(lambda: BranchSwitch(**spec.switch.model_dump()), f"{field}"),
                 stall_escape=(
                     None

@@ -277,6 +277,12 @@ class PcdControllerSpec(DampingMixin):
     J_s: Gain | None = None
     J_r: Gain | None = None
     switch: BranchSwitchSpec = Field(default_factory=BranchSwitchSpec)
+    goal_force_limit: float | None = Field(
+        None,
+        gt=0,
+        description="G [N]: V_ds becomes a pseudo-Huber potential (quadratic near the goal) "
+        "whose force never exceeds G; needed by avoidance.reciprocal (unset: the quadratic V_ds)",
+    )
     stall_escape: StallEscapeSpec | bool = Field(
         True,
         description="re-aim at a stall abeam of the goal (true: default settings; "
@@ -676,9 +682,6 @@ class ReciprocalSpec(_Strict):
         3.0, gt=0, description="sensing range of the construction [m] (axle to axle)"
     )
     neighbours: int = Field(10, ge=1, le=64, description="the most neighbours a robot considers")
-    max_speed: float = Field(
-        0.8, gt=0, description="v_max [m/s] of the preferred and safe velocities"
-    )
     tie_break: float = Field(
         0.2,
         ge=0,

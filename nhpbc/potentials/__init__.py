@@ -2,12 +2,13 @@
 
 from .frame_position_potential import FramePositionPotential
 from .potential import Potential, SumPotential, ZeroPotential
-from .quadratic_potential import QuadraticPotential
+from .quadratic_potential import CappedQuadraticPotential, QuadraticPotential
 from .steering_potential import SteeringPotential
 
 __all__ = [
     "FramePositionPotential",
     "Potential",
+    "CappedQuadraticPotential",
     "QuadraticPotential",
     "SteeringPotential",
     "SumPotential",

@@ -1,0 +1,280 @@
+"""Reciprocal velocity obstacles and the shaped reference (nhpbc/collision/reciprocal.py).
+
+The linear program against an independent solver (scipy's SLSQP) on seeded
+random crowds, the half-planes' meaning (every safe velocity keeps a pair of
+discs apart over the horizon), the tie-break's side, the shaped reference
+against finite differences of the potential it claims to be the gradient of,
+a run of the exactly symmetric crossing, and bad input.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from nhpbc.collision.reciprocal import (
+    HalfPlanes,
+    ReciprocalShaping,
+    half_planes,
+    safe_velocity,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+DDR = str(ROOT / "urdf" / "diff_drive" / "diff_drive.urdf")
+
+
+def _crowd(rng: np.random.Generator, count: int) -> tuple[np.ndarray, ...]:
+    position = rng.uniform(-3.0, 3.0, (count, 2))
+    velocity = rng.uniform(-1.0, 1.0, (count, 2))
+    preferred = rng.uniform(-1.5, 1.5, (count, 2))
+    return position, velocity, preferred
+
+
+def _violation(lines: HalfPlanes, i: int, v: np.ndarray) -> np.ndarray:
+    """det(d, p - v) of agent i's active lines at v (> 0: violated)."""
+    d = lines.direction[i][lines.active[i]]
+    p = lines.point[i][lines.active[i]]
+    return d[:, 0] * (p[:, 1] - v[1]) - d[:, 1] * (p[:, 0] - v[0])
+
+
+def test_safe_velocity_is_the_optimum_of_the_program():
+    """Where the half-planes meet: feasible, and as close to v_pref as SLSQP gets (seeded)."""
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(40):
+        count = int(rng.integers(2, 9))
+        position, velocity, preferred = _crowd(rng, count)
+        lines = half_planes(position, velocity, np.full(count, 0.3), 2.0, 0.1, 3.0, 10)
+        vmax = np.full(count, 1.0)
+        v = safe_velocity(lines, preferred, vmax)
+        for i in range(count):
+            constraints = [
+                {"type": "ineq", "fun": lambda x, i=i: -_violation(lines, i, x)},
+                {"type": "ineq", "fun": lambda x: 1.0 - x @ x},
+            ]
+            best = None
+            for start in (np.zeros(2), v[i], 0.5 * preferred[i]):
+                r = minimize(
+                    lambda x, i=i: np.sum((x - preferred[i]) ** 2),
+                    start,
+                    constraints=constraints,
+                    method="SLSQP",
+                    options={"ftol": 1e-12, "maxiter": 200},
+                )
+                feasible = np.all(_violation(lines, i, r.x) <= 1e-7) and r.x @ r.x <= 1 + 1e-7
+                if feasible and (best is None or r.fun < best.fun):
+                    best = r
+            if best is None:
+                continue  # infeasible program: the relaxed optimum, tested below
+            assert np.all(_violation(lines, i, v[i]) <= 1e-9)
+            assert v[i] @ v[i] <= 1.0 + 1e-9
+            assert np.sum((v[i] - preferred[i]) ** 2) <= best.fun + 1e-6
+            checked += 1
+    assert checked > 100
+
+
+def test_infeasible_programs_violate_the_worst_line_least():
+    """Discs boxed in from all sides: v minimises the largest violation (bisection's δ)."""
+    angles = np.linspace(0.0, 2.0 * np.pi, 7)[:-1]
+    position = np.vstack([[0.0, 0.0], 0.55 * np.column_stack([np.cos(angles), np.sin(angles)])])
+    velocity = -0.5 * position  # everyone closing in on the centre
+    lines = half_planes(position, velocity, np.full(7, 0.3), 2.0, 0.1, 3.0, 10)
+    v = safe_velocity(lines, np.array([[1.0, 0.0]] * 7), np.full(7, 1.0))
+    worst = np.max(_violation(lines, 0, v[0]))
+    assert worst > 0.0  # the program is infeasible for the centre disc
+    for trial in np.random.default_rng(3).uniform(-1.0, 1.0, (400, 2)):
+        if trial @ trial <= 1.0:
+            assert np.max(_violation(lines, 0, trial)) >= worst - 1e-6
+
+
+def test_reciprocal_velocities_keep_two_discs_apart():
+    """Two discs that both take a safe velocity do not collide within the horizon (seeded)."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        position = rng.uniform(-2.0, 2.0, (2, 2))
+        if np.linalg.norm(position[1] - position[0]) <= 0.65:
+            continue
+        velocity = rng.uniform(-1.0, 1.0, (2, 2))
+        lines = half_planes(position, velocity, np.full(2, 0.3), 2.0, 0.1, 5.0, 4)
+        v = safe_velocity(lines, rng.uniform(-1.0, 1.0, (2, 2)), np.full(2, 1.5))
+        t = np.linspace(0.0, 2.0, 201)[:, None]
+        gap = np.linalg.norm((position[1] - position[0]) + t * (v[1] - v[0]), axis=1)
+        assert np.min(gap) >= 0.6 - 1e-6
+
+
+def _shaping(goal, tie_break=0.3, damping=8.0, weight=4.0, count=2, max_speed=0.8):
+    return ReciprocalShaping(
+        np.arange(count),
+        np.asarray(goal, dtype=float),
+        np.repeat(weight * np.eye(2)[None], count, axis=0),
+        np.full(count, damping),
+        np.full(count, 0.3),
+        np.arange(count),
+        2.0,
+        3.0,
+        10,
+        max_speed,
+        tie_break,
+        0.01,
+    )
+
+
+def test_exactly_head_on_pair_passes_on_the_right():
+    """Exactly symmetric head-on: with β > 0 both turn right; with β = 0 neither turns."""
+    position = np.array([[-1.5, 0.0], [1.5, 0.0]])
+    velocity = np.array([[0.8, 0.0], [-0.8, 0.0]])
+    goal = np.array([[5.0, 0.0], [-5.0, 0.0]])
+    _, v = _shaping(goal).compute_shaping(position, velocity)
+    # Right of travel: -y for the one going +x, +y for the one going -x.
+    assert v[0, 1] < -0.05 and v[1, 1] > 0.05
+    np.testing.assert_allclose(v[0], -v[1], atol=1e-12)  # the symmetry is kept, not broken
+    _, v0 = _shaping(goal, tie_break=0.0).compute_shaping(position, velocity)
+    np.testing.assert_allclose(v0[:, 1], 0.0, atol=1e-12)
+
+
+def test_without_neighbours_the_shaped_force_is_a_huber_gradient():
+    """No one in range: g + w is the gradient of the capped goal potential (finite differences).
+
+    With Q_s = c I and G = B_s v_max: V_h = ½ c e² for c e ≤ G, else
+    G e - G²/(2c), e = ‖s - s*‖.
+    """
+    c, B, vmax = 4.0, 8.0, 0.8
+    G = B * vmax
+    goal = np.array([[0.0, 0.0], [100.0, 100.0]])
+    shaping = _shaping(goal, damping=B, weight=c, max_speed=vmax)
+
+    def huber(s):
+        e = np.linalg.norm(s - goal[0])
+        return 0.5 * c * e * e if c * e <= G else G * e - G * G / (2.0 * c)
+
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        s = rng.uniform(-4.0, 4.0, 2)
+        position = np.vstack([s, goal[1]])
+        w, _ = shaping.compute_shaping(position, np.zeros((2, 2)))
+        g = c * (s - goal[0])
+        shaped = g + w[0]
+        h = 1e-6
+        fd = np.array(
+            [(huber(s + h * np.eye(2)[k]) - huber(s - h * np.eye(2)[k])) / (2 * h) for k in (0, 1)]
+        )
+        np.testing.assert_allclose(shaped, fd, rtol=1e-6, atol=1e-6)
+        if c * np.linalg.norm(s) <= G:
+            np.testing.assert_array_equal(w[0], 0.0)  # inside the cap: the goal law itself
+
+
+_CROSS = """
+name: cross_reciprocal
+duration: {duration}
+control_rate: {rate}
+log_rate: 20
+integrator: {{substeps: 2}}
+tolerances: {{position: 0.02}}
+avoidance:
+  gain: 0.05
+  influence_distance: 0.3
+  safety_margin: 0.05
+  report_distance: 1.0
+  reciprocal: {{tank: 20.0, tie_break: 0.8, max_speed: 0.9}}
+agents:
+{agents}
+"""
+
+
+def _cross_text(duration: float = 6.0, rate: float = 100.0, extra: str = "") -> str:
+    corners = [(2.0, 2.0), (-2.0, 2.0), (-2.0, -2.0), (2.0, -2.0)]
+    lines = []
+    for k, (x, y) in enumerate(corners):
+        heading = float(np.arctan2(-y, -x))
+        lines.append(
+            f"  - name: r{k}\n"
+            f"    model: {{type: urdf_wheeled, urdf: {DDR}}}\n"
+            f"    initial: {{q: [{x}, {y}, {heading!r}]}}\n"
+            f"    controller: {{type: pcd_ida_pbc, goal: {{s: [{-x}, {-y}]}}, Q_s: 8.0, Q_r: 1.0,"
+            f" reduced_damping: [8.0, 3.0]}}"
+        )
+    text = _CROSS.format(duration=duration, rate=rate, agents="\n".join(lines))
+    return text.replace("  reciprocal: {", f"  reciprocal: {{{extra}") if extra else text
+
+
+def test_exactly_symmetric_crossing_passes_without_approach_below_the_margin():
+    """Four robots from exactly symmetric corners: through the centre, nobody within 5 cm."""
+    from nhpbc.io import scenario_from_text
+    from nhpbc.simulation import simulate
+
+    scenario = scenario_from_text(_cross_text())
+    result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    assert result.failure is None
+    closest = result.avoidance.closest
+    assert closest is not None and closest[0] > 0.05
+    for name in ("r0", "r1", "r2", "r3"):
+        q = result.agents[name].q
+        # Past the centre by 6 s: every robot's projection on its own diagonal changed sign.
+        assert q[0, 0] * q[-1, 0] < 0.0 and q[0, 1] * q[-1, 1] < 0.0, name
+        tank = result.avoidance.tank[name]
+        assert np.all((tank >= 0.0) & (tank <= 20.0 + 1e-12))
+
+
+def test_shaping_is_held_and_the_tank_pays_its_work():
+    """T_i falls by exactly the work of the held force between samples (bookkeeping)."""
+    from nhpbc.io import scenario_from_text
+
+    scenario = scenario_from_text(_cross_text())
+    avoidance = scenario.avoidance
+    from nhpbc.collision.avoidance import AgentRows
+
+    q = np.array([a.initial.q for a in scenario.spec.agents], dtype=float)
+    qdot = np.zeros_like(q)
+    qdot[:, :2] = 0.5 * -q[:, :2] / np.linalg.norm(q[:, :2], axis=1)[:, None]
+    avoidance.reset()
+    avoidance.update(AgentRows(q, [3] * 4), AgentRows(qdot, [3] * 4), advance=True)
+    force = avoidance.shaping_force.copy()
+    assert np.any(force != 0.0)  # they see each other coming
+    tank = avoidance.tank.copy()
+    step = 0.01 * qdot
+    # An evaluation between samples: the force is held, the tank unchanged.
+    avoidance.update(AgentRows(q + 0.5 * step, [3] * 4), AgentRows(qdot, [3] * 4))
+    np.testing.assert_array_equal(avoidance.shaping_force, force)
+    np.testing.assert_array_equal(avoidance.tank, tank)
+    avoidance.update(AgentRows(q + step, [3] * 4), AgentRows(qdot, [3] * 4), advance=True)
+    work = np.sum(force * step[:, :2], axis=1)
+    np.testing.assert_allclose(avoidance.tank, np.clip(tank - work, 0.0, 20.0), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"reciprocal": "{tank: 0.0}"}, "avoidance.reciprocal.tank"),
+        ({"reciprocal": "{time_horizon: 2.0}"}, "avoidance.reciprocal.tank"),
+        ({"reciprocal": "{tank: 5.0, tie_break: 2.0}"}, "avoidance.reciprocal.tie_break"),
+        ({"reciprocal": "{tank: 5.0, neighbours: 0}"}, "avoidance.reciprocal.neighbours"),
+        ({"reciprocal": "{tank: 5.0, max_speed: -1.0}"}, "avoidance.reciprocal.max_speed"),
+        ({"reciprocal": "{tank: 5.0, speed: 1.0}"}, "avoidance.reciprocal.speed"),
+        ({"control_rate": None}, "avoidance.reciprocal"),
+        ({"circulation": "{gain: 1.0, tank: 5.0}"}, "avoidance.reciprocal"),
+    ],
+)
+def test_bad_reciprocal_input_exits_2_naming_the_field(change, field, tmp_path, capsys):
+    import yaml
+
+    from nhpbc.cli import main
+
+    data = yaml.safe_load(_cross_text(duration=0.2))
+    for key, value in change.items():
+        if key == "control_rate":
+            data.pop("control_rate")
+        elif key == "reciprocal":
+            data["avoidance"]["reciprocal"] = yaml.safe_load(value)
+        else:
+            data["avoidance"][key] = yaml.safe_load(value)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    for command in (["validate", str(path)], ["run", str(path), "-o", str(out)]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert field in err and "Traceback" not in err, err
+    assert not out.exists()
