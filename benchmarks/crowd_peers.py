@@ -43,6 +43,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from nhpbc.collision.avoidance import AgentRows  # noqa: E402
+from nhpbc.collision.reciprocal import footprint_radius  # noqa: E402
 from nhpbc.io import load_scenario  # noqa: E402
 from nhpbc.simulation import simulate  # noqa: E402
 
@@ -146,8 +147,11 @@ def run_orca(name: str) -> dict:
     count = len(names)
     q = np.array([a.initial.q for a in scenario.spec.agents], dtype=float)
     goals = np.array([a.controller.goal_s for a in scenario.agents], dtype=float)
-    # The disc about the tracked point that holds the footprint, plus half the margin.
-    footprint = max(g.radius for g in avoidance.geometries) + LOOKAHEAD
+    # The disc about the tracked point that holds the footprint, plus half the
+    # margin. (Taking the geometry's 3-D bounding radius about the axle plus
+    # LOOKAHEAD, 0.383 m, made the discs of neighbouring swarm goals, 0.767 m
+    # apart, overlap: parked robots pushed each other off their goals.)
+    footprint = max(footprint_radius(g, (LOOKAHEAD, 0.0)) for g in avoidance.geometries)
     period = 1.0 / float(scenario.options.control_rate or 100)
     duration = scenario.options.duration
     simulator = pyrvo.RVOSimulator(

@@ -105,21 +105,30 @@ def test_reciprocal_velocities_keep_two_discs_apart():
         assert np.min(gap) >= 0.6 - 1e-6
 
 
-def _shaping(goal, tie_break=0.3, damping=8.0, weight=4.0, count=2, max_speed=0.8):
+def _shaping(goal, tie_break=0.3, damping=8.0, weight=4.0, limit=7.2):
+    from nhpbc.batching import stack
+    from nhpbc.potentials import CappedQuadraticPotential
+
+    goal = np.asarray(goal, dtype=float)
+    potentials = [CappedQuadraticPotential(weight * np.eye(2), g, range(2), 3, limit) for g in goal]
+    count = len(goal)
     return ReciprocalShaping(
         np.arange(count),
-        np.asarray(goal, dtype=float),
-        np.repeat(weight * np.eye(2)[None], count, axis=0),
+        stack(potentials),
         np.full(count, damping),
+        np.full(count, limit),
         np.full(count, 0.3),
         np.arange(count),
         2.0,
         3.0,
         10,
-        max_speed,
         tie_break,
         0.01,
     )
+
+
+def _q(position):
+    return np.column_stack([position, np.zeros(len(position))])
 
 
 def test_exactly_head_on_pair_passes_on_the_right():
@@ -127,43 +136,57 @@ def test_exactly_head_on_pair_passes_on_the_right():
     position = np.array([[-1.5, 0.0], [1.5, 0.0]])
     velocity = np.array([[0.8, 0.0], [-0.8, 0.0]])
     goal = np.array([[5.0, 0.0], [-5.0, 0.0]])
-    _, v = _shaping(goal).compute_shaping(position, velocity)
+    _, v = _shaping(goal).compute_shaping(_q(position), velocity)
     # Right of travel: -y for the one going +x, +y for the one going -x.
     assert v[0, 1] < -0.05 and v[1, 1] > 0.05
     np.testing.assert_allclose(v[0], -v[1], atol=1e-12)  # the symmetry is kept, not broken
-    _, v0 = _shaping(goal, tie_break=0.0).compute_shaping(position, velocity)
+    _, v0 = _shaping(goal, tie_break=0.0).compute_shaping(_q(position), velocity)
     np.testing.assert_allclose(v0[:, 1], 0.0, atol=1e-12)
 
 
-def test_without_neighbours_the_shaped_force_is_a_huber_gradient():
-    """No one in range: g + w is the gradient of the capped goal potential (finite differences).
-
-    With Q_s = c I and G = B_s v_max: V_h = ½ c e² for c e ≤ G, else
-    G e - G²/(2c), e = ‖s - s*‖.
-    """
-    c, B, vmax = 4.0, 8.0, 0.8
-    G = B * vmax
-    goal = np.array([[0.0, 0.0], [100.0, 100.0]])
-    shaping = _shaping(goal, damping=B, weight=c, max_speed=vmax)
-
-    def huber(s):
-        e = np.linalg.norm(s - goal[0])
-        return 0.5 * c * e * e if c * e <= G else G * e - G * G / (2.0 * c)
+def test_capped_goal_potential_against_finite_differences():
+    """Gradient and Hessian of the pseudo-Huber V_ds by central differences; ‖∇V‖ < G."""
+    from nhpbc.potentials import CappedQuadraticPotential
 
     rng = np.random.default_rng(5)
-    for _ in range(30):
-        s = rng.uniform(-4.0, 4.0, 2)
-        position = np.vstack([s, goal[1]])
-        w, _ = shaping.compute_shaping(position, np.zeros((2, 2)))
-        g = c * (s - goal[0])
-        shaped = g + w[0]
+    for _ in range(20):
+        A = rng.normal(size=(2, 2))
+        Q = A @ A.T + 0.5 * np.eye(2)
+        G = float(rng.uniform(0.5, 10.0))
+        V = CappedQuadraticPotential(Q, rng.normal(size=2), range(2), 3, G)
+        q = rng.uniform(-6.0, 6.0, 3)
         h = 1e-6
-        fd = np.array(
-            [(huber(s + h * np.eye(2)[k]) - huber(s - h * np.eye(2)[k])) / (2 * h) for k in (0, 1)]
+        eye = np.eye(3)
+        fd = np.array([(V.compute_value(q + h * e) - V.compute_value(q - h * e)) / (2 * h) for e in eye])
+        fh = np.array(
+            [(V.compute_gradient(q + h * e) - V.compute_gradient(q - h * e)) / (2 * h) for e in eye]
         )
-        np.testing.assert_allclose(shaped, fd, rtol=1e-6, atol=1e-6)
-        if c * np.linalg.norm(s) <= G:
-            np.testing.assert_array_equal(w[0], 0.0)  # inside the cap: the goal law itself
+        np.testing.assert_allclose(V.compute_gradient(q), fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(V.compute_hessian(q), fh, rtol=1e-5, atol=1e-7)
+        assert np.linalg.norm(V.compute_gradient(q)) < G
+        # Batch of 4 equals each member alone.
+        qs = rng.uniform(-6.0, 6.0, (4, 3))
+        np.testing.assert_allclose(
+            V.compute_hessian(qs), np.array([V.compute_hessian(x) for x in qs]), rtol=1e-13
+        )
+    # Near the goal it is the quadratic: Hessian Q at e = 0.
+    V = CappedQuadraticPotential(np.diag([3.0, 1.0]), [1.0, 2.0], range(2), 3, 2.0)
+    np.testing.assert_allclose(V.compute_hessian(np.array([1.0, 2.0, 0.3]))[:2, :2], np.diag([3.0, 1.0]))
+
+
+def test_without_an_excluding_neighbour_the_law_is_the_goal_law():
+    """w = 0 exactly when nobody's half-plane excludes v_pref; v_pref = -∇V_ds / B_s."""
+    goal = np.array([[0.0, 0.0], [100.0, 100.0]])
+    shaping = _shaping(goal)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        s = rng.uniform(-4.0, 4.0, 2)
+        q = _q(np.vstack([s, goal[1]]))
+        w, v_safe = shaping.compute_shaping(q, np.zeros((2, 2)))
+        np.testing.assert_array_equal(w[0], 0.0)
+        g = shaping.goal.compute_gradient(q)[0, :2]
+        np.testing.assert_allclose(v_safe[0], -g / 8.0, rtol=1e-14)
+        assert np.linalg.norm(v_safe[0]) < 7.2 / 8.0
 
 
 _CROSS = """
@@ -178,7 +201,7 @@ avoidance:
   influence_distance: 0.3
   safety_margin: 0.05
   report_distance: 1.0
-  reciprocal: {{tank: 20.0, tie_break: 0.8, max_speed: 0.9}}
+  reciprocal: {{tank: 20.0, tie_break: 0.8}}
 agents:
 {agents}
 """
@@ -194,7 +217,7 @@ def _cross_text(duration: float = 6.0, rate: float = 100.0, extra: str = "") -> 
             f"    model: {{type: urdf_wheeled, urdf: {DDR}}}\n"
             f"    initial: {{q: [{x}, {y}, {heading!r}]}}\n"
             f"    controller: {{type: pcd_ida_pbc, goal: {{s: [{-x}, {-y}]}}, Q_s: 8.0, Q_r: 1.0,"
-            f" reduced_damping: [8.0, 3.0]}}"
+            f" reduced_damping: [8.0, 3.0], goal_force_limit: 7.2}}"
         )
     text = _CROSS.format(duration=duration, rate=rate, agents="\n".join(lines))
     return text.replace("  reciprocal: {", f"  reciprocal: {{{extra}") if extra else text
@@ -251,7 +274,9 @@ def test_shaping_is_held_and_the_tank_pays_its_work():
         ({"reciprocal": "{time_horizon: 2.0}"}, "avoidance.reciprocal.tank"),
         ({"reciprocal": "{tank: 5.0, tie_break: 2.0}"}, "avoidance.reciprocal.tie_break"),
         ({"reciprocal": "{tank: 5.0, neighbours: 0}"}, "avoidance.reciprocal.neighbours"),
-        ({"reciprocal": "{tank: 5.0, max_speed: -1.0}"}, "avoidance.reciprocal.max_speed"),
+        ({"reciprocal": "{tank: 5.0, time_horizon: -1.0}"}, "avoidance.reciprocal.time_horizon"),
+        ({"goal_force_limit": None}, "agents[0].controller.goal_force_limit"),
+        ({"goal_force_limit": -1.0}, "agents[0].controller.goal_force_limit"),
         ({"reciprocal": "{tank: 5.0, speed: 1.0}"}, "avoidance.reciprocal.speed"),
         ({"control_rate": None}, "avoidance.reciprocal"),
         ({"circulation": "{gain: 1.0, tank: 5.0}"}, "avoidance.reciprocal"),
@@ -266,6 +291,11 @@ def test_bad_reciprocal_input_exits_2_naming_the_field(change, field, tmp_path, 
     for key, value in change.items():
         if key == "control_rate":
             data.pop("control_rate")
+        elif key == "goal_force_limit":
+            if value is None:
+                data["agents"][0]["controller"].pop("goal_force_limit")
+            else:
+                data["agents"][0]["controller"]["goal_force_limit"] = value
         elif key == "reciprocal":
             data["avoidance"]["reciprocal"] = yaml.safe_load(value)
         else:

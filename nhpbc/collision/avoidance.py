@@ -723,7 +723,7 @@ class Avoidance:
         σ_i = clip(T_i / (0.1 T₀), 0, 1) switches them off as the tank
         empties; T_i never exceeds T₀ (energy the forces take out refills it
         up to there). So H_d,i + T_i does not rise where H_d,i alone would not
-        (docs/theory.md §10.8, §10.9).
+        (docs/theory.md §10.8, §10.11).
         """
         rows = np.flatnonzero(self.circulating)
         if isinstance(qs, AgentRows):

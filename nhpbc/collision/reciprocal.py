@@ -1,4 +1,4 @@
-r"""Reciprocal velocity obstacles over a batch of planar agents (docs/theory.md §10.9).
+r"""Reciprocal velocity obstacles over a batch of planar agents (docs/theory.md §10.11).
 
 Our own implementation of the ORCA construction of van den Berg et al.
 [vandenBerg2011]_, written once over the agent axis with numpy: for every
@@ -20,7 +20,7 @@ instead (found by bisection on a uniform relaxation).
 Nothing here knows about robots: :func:`footprint_radius` gives the disc of
 a planar base's collision pieces, and
 :class:`~nhpbc.collision.avoidance.Avoidance` turns the safe velocity into a
-force of the wheeled law (the shaped reference, docs/theory.md §10.9).
+force of the wheeled law (the shaped reference, docs/theory.md §10.11).
 """
 
 from __future__ import annotations
@@ -269,7 +269,7 @@ def _rotate(v: Array, angle: float) -> Array:
 class ReciprocalShaping:
     r"""The shaped reference of wheeled agents: their goal force turned toward an ORCA velocity.
 
-    For each shaped agent i (docs/theory.md §10.9), with g_i = ∂V_ds,i/∂s the
+    For each shaped agent i (docs/theory.md §10.11), with g_i = ∂V_ds,i/∂s the
     gradient of its capped goal potential (‖g_i‖ ≤ G_i,
     :class:`~nhpbc.potentials.CappedQuadraticPotential`) and B_s,i its
     translational damping:

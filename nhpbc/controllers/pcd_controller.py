@@ -379,7 +379,7 @@ class PcdController(IdaPbcController):
                 self.Q_s, self.goal_s, range(n_s), model.n, float(goal_force_limit)
             )
         )
-        #: V_ds, the goal potential (its gradient is the preferred force of §10.9).
+        #: V_ds, the goal potential (its gradient is the preferred force of §10.11).
         self.goal_potential = V_ds
         super().__init__(
             model,

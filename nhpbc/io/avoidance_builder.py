@@ -93,7 +93,7 @@ def _reciprocal(
     wheeled: Sequence[bool],
     control_rate: float | None,
 ) -> ReciprocalShaping:
-    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.9).
+    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.11).
 
     Raises:
         ConfigurationError: no such agent, or one whose law has no

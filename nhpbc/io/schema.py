@@ -668,7 +668,7 @@ class CirculationSpec(_Strict):
 
 
 class ReciprocalSpec(_Strict):
-    """The reciprocal-velocity-obstacle reference of wheeled agents (docs/theory.md §10.9)."""
+    """The reciprocal-velocity-obstacle reference of wheeled agents (docs/theory.md §10.11)."""
 
     tank: float = Field(
         gt=0,

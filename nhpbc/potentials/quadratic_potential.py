@@ -78,7 +78,7 @@ class CappedQuadraticPotential(QuadraticPotential):
     the local analysis of docs/theory.md §6 holds); far away the force tends
     to G in norm and never exceeds it (‖Q e‖² ≤ k u). Smooth, convex
     (ρ ≥ 1), with the single minimum at the goal. Used as V_ds by
-    ``pcd_ida_pbc`` with ``goal_force_limit`` (docs/theory.md §10.9).
+    ``pcd_ida_pbc`` with ``goal_force_limit`` (docs/theory.md §10.11).
     """
 
     def __init__(
