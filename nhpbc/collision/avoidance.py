@@ -767,11 +767,11 @@ class Avoidance:
         else:
             q = np.array([np.asarray(qs[i])[:3] for i in planar.tolist()]).reshape(-1, 3)
         if qdots is None:
-            velocity = np.zeros((planar.size, 2))
+            velocity = np.zeros((planar.size, 3))
         elif isinstance(qdots, AgentRows):
-            velocity = qdots.array[planar, :2]
+            velocity = qdots.array[planar, :3]
         else:
-            velocity = np.array([np.asarray(qdots[i])[:2] for i in planar.tolist()]).reshape(-1, 2)
+            velocity = np.array([np.asarray(qdots[i])[:3] for i in planar.tolist()]).reshape(-1, 3)
         if self._allowed is None:
             index = {int(j): k for k, j in enumerate(planar)}
             allowed = np.ones((planar.size, planar.size), dtype=bool)

@@ -61,18 +61,34 @@ def _dot(a: Array, b: Array) -> Array:
     return np.sum(a * b, axis=-1)
 
 
-def footprint_radius(geometry: Any, centre: npt.ArrayLike = (0.0, 0.0)) -> float:
-    """Radius of the smallest disc about ``centre`` that holds a planar base's footprint [m].
+def footprint_disc(geometry: Any) -> tuple[Array, float]:
+    """A disc that holds a planar base's footprint: centre in the base frame [2] (m), radius (m).
 
     Every piece is replaced by the box that contains it (in the piece's own
-    frame), and the box's corners are projected onto the base's plane, so
-    the disc holds the footprint for every height.
+    frame), and the boxes' corners are projected onto the base's plane, so
+    the disc holds the footprint for every height. The centre is the middle
+    of the corners' bounding rectangle (for urdf/diff_drive 5 cm ahead of
+    the axle, radius 0.266 m, against 0.309 m about the axle).
 
     Args:
         geometry: a :class:`~nhpbc.collision.geometry.PlanarBodyGeometry`.
-        centre: the disc's centre in the base frame [2] (m).
     """
     from .avoidance import _local_box  # the box of a shape, shared with the broad phase
+
+    corners = np.vstack(
+        [
+            (_local_box(piece.shape) @ geometry.local_rotations[k].T)[:, :2]
+            + geometry.local_translations[k][:2]
+            for k, piece in enumerate(geometry.pieces)
+        ]
+    )
+    centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+    return centre, float(np.max(np.linalg.norm(corners - centre, axis=1)))
+
+
+def footprint_radius(geometry: Any, centre: npt.ArrayLike = (0.0, 0.0)) -> float:
+    """Radius of the smallest disc about ``centre`` (base frame [2], m) that holds the footprint."""
+    from .avoidance import _local_box
 
     c = np.asarray(centre, dtype=float)
     radius = 0.0
@@ -261,7 +277,7 @@ def safe_velocity(lines: HalfPlanes, preferred: Array, max_speed: Array) -> Arra
     return result
 
 
-def _rotate(v: Array, angle: float) -> Array:
+def _rotate(v: Array, angle: float | Array) -> Array:
     c, s = np.cos(angle), np.sin(angle)
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
@@ -299,8 +315,8 @@ class ReciprocalShaping:
             (:func:`nhpbc.batching.stack`), evaluated at q [M, n].
         damping: B_s,i [M] (N s/m).
         limit: G_i [M] (N).
-        radius: disc radius of every planar agent of the team [P] (m), about
-            its axle midpoint.
+        radius: disc radius of every planar agent of the team [P] (m).
+        centre: each disc's centre in its base frame [P, 2] (m).
         planar: team indices of every planar agent [P] (the discs ORCA sees).
         horizon: τ [s].
         neighbour_distance: sensing range of the construction [m].
@@ -316,6 +332,7 @@ class ReciprocalShaping:
         damping: Array,
         limit: Array,
         radius: Array,
+        centre: Array,
         planar: npt.ArrayLike,
         horizon: float,
         neighbour_distance: float,
@@ -330,6 +347,7 @@ class ReciprocalShaping:
         self.damping = np.asarray(damping, dtype=float).reshape(-1)
         self.max_speed = np.asarray(limit, dtype=float).reshape(-1) / self.damping
         self.radius = np.asarray(radius, dtype=float).reshape(-1)
+        self.centre = np.asarray(centre, dtype=float).reshape(-1, 2)
         self.horizon = float(horizon)
         self.neighbour_distance = float(neighbour_distance)
         self.neighbours = int(neighbours)
@@ -349,14 +367,22 @@ class ReciprocalShaping:
         velocity: Array,
         allowed: npt.NDArray[np.bool_] | None = None,
     ) -> tuple[Array, Array]:
-        """w [M, 2] and v_safe [M, 2] from every planar agent's q [P, n] and velocity [P, 2].
+        """w [M, 2] and v_safe [M, 2] from every planar agent's q [P, n] and q̇ [P, n].
 
-        ``allowed`` [P, P]: pairs that may see each other (exclusions).
+        The discs sit at s + R(θ) c and move at ṡ + θ̇ E R(θ) c (c the
+        centre in the base frame, E the 90° rotation). ``allowed`` [P, P]:
+        pairs that may see each other (exclusions).
         """
-        position = q[:, :2]
+        c, s_ = np.cos(q[:, 2]), np.sin(q[:, 2])
+        offset = np.stack(
+            [c * self.centre[:, 0] - s_ * self.centre[:, 1], s_ * self.centre[:, 0] + c * self.centre[:, 1]],
+            axis=-1,
+        )
+        position = q[:, :2] + offset
+        spin = velocity[:, 2:3] * np.stack([-offset[:, 1], offset[:, 0]], axis=-1)
         lines = half_planes(
             position,
-            velocity,
+            velocity[:, :2] + spin,
             self.radius,
             self.horizon,
             self.period,

@@ -18,7 +18,7 @@ import numpy as np
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
 from ..batching import Unstackable, stack
-from ..collision.reciprocal import ReciprocalShaping, footprint_radius
+from ..collision.reciprocal import ReciprocalShaping, footprint_disc
 from ..collision.geometry import (
     AgentGeometry,
     MappedGeometry,
@@ -135,16 +135,15 @@ def _reciprocal(
             "the shaped agents' goal potentials differ in structure",
             "give every wheeled agent the same kind of pcd_ida_pbc goal",
         ) from error
-    radius = [
-        footprint_radius(geometries[i]) + 0.5 * spec.safety_margin + settings.inflation
-        for i in planar
-    ]
+    discs = [footprint_disc(geometries[i]) for i in planar]
+    radius = [r + 0.5 * spec.safety_margin + settings.inflation for _, r in discs]
     return ReciprocalShaping(
         rows,
         goal,
         np.array(damping),
         np.array(limits),
         np.array(radius),
+        np.array([c for c, _ in discs]),
         planar,
         settings.time_horizon,
         settings.neighbour_distance,
