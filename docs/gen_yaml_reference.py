@@ -95,6 +95,7 @@ EXPLAINED_IN = {
     "VelocityDependentSpec": "avoidance-collision-avoidance",
     "AvoidanceAgentSpec": "avoidance-collision-avoidance",
     "CirculationSpec": "avoidance-collision-avoidance",
+    "ReciprocalSpec": "avoidance-collision-avoidance",
     "GeometrySpec": "avoidance-collision-avoidance",
     "NetworkSpec": "network-delays-loss-failures",
     "EdgeNetworkSpec": "network-delays-loss-failures",
