@@ -1,37 +1,24 @@
 # Eight differential drives (urdf/diff_drive) start on a circle of radius 2.5 m
 # and swap to the antipodal points, so every straight path crosses the centre.
-# Each robot runs the proposed law to its own goal (heading free) and reacts
-# to the others through Khatib's field on the FCL distance between the real
-# collision geometry (chassis box, wheels, caster, plate): the repulsion enters
-# g, so the heading turns away (docs/theory.md §10). Starts are perturbed by a
-# few centimetres and degrees (seeded), as real robots never stand perfectly
-# symmetric; a perfectly symmetric swap is a saddle of the summed fields.
+# Starts are perturbed by a few centimetres and degrees (seeded); the exactly
+# symmetric swap is tested as well (tests/test_crowds.py).
 #
-# Why these parameters. Pure APF (steering_rotation 0) jams all eight in the
-# centre: the summed fields balance the goal pulls. steering_rotation 1.4 rad
-# (about 80°) rotates the repulsion the steering term sees, so a robot heading
-# into another's field turns to one side ("keep right") instead of stopping
-# head-on; steering_force 20 N caps the repulsion the steering term sees, so
-# the heading loop (stiffness ~ Q_r |g|²) stays bounded near contact. A wide
-# field (η 0.3, ρ₀ 0.8 m) makes the robots feel each other early. Q_r 0.2 with
-# heading damping B_r 3 keeps the heading loop stable under the 100 Hz
-# zero-order hold (Q_r 0.5, B_r 1 chattered and, in crowds, diverged). Robots
-# that come to rest abeam of their goal after the crowd has passed re-aim
-# (stall_escape, docs/theory.md §6.1).
-# Measured (this file): all eight converge, settling within 5 cm between 21.9
-# and 48.1 s; closest approach 0.086 m (r6--r7 at 15.9 s), above the 0.05 m
-# safety margin; 6.9 s wall for 60 s simulated (batched; with
-# integrator.batch: never, round-off sends the crowd another way: all
-# converge, 0.070 m, r1--r5 at 9.9 s, 32 s wall). It is one working point of a
-# chaotic crowd, not a design with a margin: with η 0.27 / 0.33 (±10 %), 6/8
-# and 4/8 converge at 100 Hz (0.33 came within 0.031 m, below the margin),
-# and at 200 Hz 6/8, 5/8 and 6/8 converge for η 0.27, 0.30, 0.33
-# (docs/known_limits.md).
+# Avoidance (docs/theory.md §10.11): each robot's goal force is turned toward
+# a reciprocal-collision-avoidance (ORCA) velocity among the others, a shaped
+# reference inside the IDA-PBC law (avoidance.reciprocal), paid from an energy
+# tank per robot; Khatib's field on the real geometry (η 0.05, ρ₀ 0.3 m) stays
+# on as the last resort near contact. The law's goal potential is capped
+# (goal_force_limit 43.2 N = B_s × 0.9 m/s, the top speed), and the
+# translation is stiff (B_s 48 N s/m, Q_s 48 N/m): the robot follows the safe
+# velocity within 0.1 s, which ORCA's reciprocity needs (B_s 8 came within
+# 0.05 m in the swarm). Q_r 0.05 keeps the heading loop's stiffness Q_r |g|²
+# ≤ 93 N m/rad, natural frequency × period 0.26 at 100 Hz. tie_break 0.5 rad:
+# a blocked robot aims 29° right of its preferred velocity, so the jam in the
+# centre becomes a roundabout (β 0.2: 16 s; 0.8: 12 s, measured).
 #
-# The URDF's actuator limits (2 N m and 20 rad/s per wheel) apply by default
-# (docs/theory.md §12); measured with them: 4 of 8 converge within 60 s, the
-# limits acting 2.9-7.0 s per robot (scenarios/README.md). The numbers above
-# were measured before the limits were applied.
+# Measured (this file, limits on: 2 N m and 20 rad/s per wheel): all eight
+# converge, the last within tolerance for good at 11.35 s; closest approach
+# 0.149 m (r0--r7 at 3.0 s); η 0.04 / 0.06 and 200 Hz: see scenarios/README.md.
 #
 # Set avoidance.enabled to false to watch them collide (the run then fails:
 # status collided, exit 1).
@@ -44,17 +31,17 @@ integrator: {substeps: 2}
 tolerances: {position: 0.02}
 avoidance:
   backend: coal
-  gain: 0.3
-  influence_distance: 0.8
+  gain: 0.05
+  influence_distance: 0.3
   safety_margin: 0.05
-  steering_force: 20.0
-  steering_rotation: 1.4
+  report_distance: 1.0
+  reciprocal: {tank: 100.0, tie_break: 0.5}
 agents:
   - name: r0
     model: &ddr {type: urdf_wheeled, urdf: ../urdf/diff_drive/diff_drive.urdf}
     initial: {q: [2.5486, -0.0265, 3.1235]}
     controller:
-      &law {type: pcd_ida_pbc, goal: {s: [-2.5000, -0.0000]}, Q_s: 4.0, Q_r: 0.2, reduced_damping: [8.0, 3.0], stall_escape: {velocity_threshold: 0.01}}
+      &law {type: pcd_ida_pbc, goal: {s: [-2.5000, -0.0000]}, Q_s: 48.0, Q_r: 0.05, goal_force_limit: 43.2, reduced_damping: [48.0, 3.0], stall_escape: {velocity_threshold: 0.01, weight: 10.0}}
   - name: r1
     model: *ddr
     initial: {q: [1.7626, 1.8247, 3.9161]}

@@ -1,22 +1,19 @@
 # A hundred differential drives (urdf/diff_drive) cross a 20 m square: 25 start
 # on each side, evenly spaced 0.77 m apart, and each drives to the mirror
-# point on the opposite side, so the four streams meet in the middle. Each
-# robot runs the proposed law to its own goal (heading free) and senses the
-# others' real collision geometry (FCL distances, k-d tree broad phase): only
-# robots within the 0.6 m influence distance reach the narrow phase. The
-# repulsion enters g; the steering term sees it saturated at 5 N and rotated
-# by 1.4 rad (a keep-right rule, docs/theory.md §10). The heading loop's
-# stiffness grows like Q_r |g|², and |g| is large 20 m from the goal: Q_s 0.5,
-# Q_r 0.1 and heading damping 3 N m s keep it stable under the 100 Hz
-# zero-order hold (stiffer settings spun robots up and diverged, measured).
+# point on the opposite side, so the four streams meet in the middle.
 #
-# This is the scale case of benchmarks/bench_avoidance.py, and an honest one:
-# measured (this file, 90 s simulated in 644 s wall, 0.14x real time), nobody
-# collided (closest approach 0.074 m, r020--r094 at 3.2 s, above the 0.05 m
-# margin), but the four streams jam in the middle: 2 robots converged, 9 are
-# reported deadlock (at rest, held by others' fields) and 89 unfinished, and
-# the run exits 1. Four crossing streams of a hundred nonholonomic robots are
-# beyond what the potential-field design resolves here (docs/theory.md §10.5).
+# Avoidance (docs/theory.md §10.11): as swap_8_ddr.yaml, each robot's goal
+# force is turned toward an ORCA velocity among the robots within 3 m (its 10
+# nearest), a shaped reference inside the IDA-PBC law paid from a 100 J tank
+# per robot; Khatib's field on the real geometry (FCL distances, k-d tree
+# broad phase, η 0.2, ρ₀ 0.3 m) stays on near contact. Same law as the swap
+# (capped goal force 43.2 N, B_s 48 N s/m, so the robots follow the safe
+# velocities closely). tie_break 0.2 rad: in four dense streams a larger
+# turn (0.5, the swap's) bends them into a slow vortex (86 of 100 in 50 s,
+# measured), a smaller one leaves the crossing to ORCA.
+#
+# This is the scale case of benchmarks/bench_avoidance.py. Measured (this
+# file): see scenarios/README.md and benchmarks/results/crowd_peers.json.
 name: swarm_100_ddr
 description: a hundred differential drives cross a square in four streams, avoiding each other
 duration: 90.0
@@ -26,15 +23,15 @@ integrator: {substeps: 1}
 tolerances: {position: 0.05, rest_speed: 0.01}
 avoidance:
   gain: 0.2
-  influence_distance: 0.6
+  influence_distance: 0.3
   safety_margin: 0.05
-  steering_force: 5.0
-  steering_rotation: 1.4
+  report_distance: 0.5
+  reciprocal: {tank: 100.0, tie_break: 0.2}
 agents:
   - name: r000
     model: &ddr {type: urdf_wheeled, urdf: ../urdf/diff_drive/diff_drive.urdf}
     initial: {q: [-10.000, -9.200, 0.0335]}
-    controller: &law {type: pcd_ida_pbc, goal: {s: [10.000, -9.200]}, Q_s: 0.5, Q_r: 0.1, reduced_damping: [6.0, 3.0]}
+    controller: &law {type: pcd_ida_pbc, goal: {s: [10.000, -9.200]}, Q_s: 48.0, Q_r: 0.05, goal_force_limit: 43.2, reduced_damping: [48.0, 3.0], stall_escape: {velocity_threshold: 0.01, weight: 10.0}}
   - name: r001
     model: *ddr
     initial: {q: [-10.000, -8.433, 0.0097]}

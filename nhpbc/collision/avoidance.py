@@ -883,6 +883,15 @@ class Avoidance:
                 speed = speeds.get((a, b), 0.0)
                 contacts.append(dataclasses.replace(contact, approach_speed=speed))
         value, gradient, hessian, steering, _ = self._repulsion(i, contacts)
+        if self.reciprocal is not None and self.circulating[i]:
+            # The reciprocal reference's force is held over the sample: the
+            # same wherever in it the law is evaluated (an event's location).
+            w = -self.shaping_force[i]
+            gradient = gradient.copy()
+            gradient[:2] += w
+            steering_gradient = steering[1].copy()
+            steering_gradient[:2] += w
+            steering = (steering[0], steering_gradient, steering[2])
         return value, gradient, hessian, steering
 
     def make_provider(self, i: int) -> Callable[[Array], tuple[Any, ...]]:
