@@ -1,11 +1,16 @@
-"""Seeded randomized crossings: 50 scenarios, 2 to 10 robots, zero collisions.
+"""Seeded randomized crossings: 50 scenarios, 2 to 10 robots, zero collisions, zero deadlocks.
 
 Random starts, goals and headings in a square whose side grows with the team,
-every straight path likely to cross others. The test demands that nobody
-collides (and nothing diverges); robots that end in a deadlock, or that are
-still manoeuvring at the horizon, are counted and shown in the terminal
-summary, as the issue asks, not hidden (so are robots `stalled` at the
-spurious equilibria of the paper's potential, docs/theory.md §6.1).
+every straight path likely to cross others. The robots use the crowd method
+of the shipped crowd scenarios (docs/theory.md §10.11: the goal force turned
+toward a reciprocal-collision-avoidance velocity, Khatib's field kept near
+contact). The test demands that nobody collides, nobody comes within the
+safety margin, nothing diverges and nobody ends in a deadlock; robots still
+manoeuvring at the horizon (`unfinished`) or `stalled` at the spurious
+equilibria of the paper's potential (docs/theory.md §6.1) are counted and
+shown in the terminal summary, not hidden. With the potential-field settings
+this file used before (steering rotation 1.4 rad, η 0.2, ρ₀ 0.6 m) the same
+50 crossings ended with 10 robots in a deadlock.
 """
 
 from collections import Counter
@@ -22,16 +27,23 @@ ROOT = Path(__file__).resolve().parents[1]
 DDR = str(ROOT / "urdf" / "diff_drive" / "diff_drive.urdf")
 COUNT, SEED, DURATION = 50, 2026, 10.0
 
-#: Avoidance: Khatib field, saturated and rotated for the steering term (docs/theory.md §10).
+#: Avoidance: the reciprocal reference (tie-break 0.5 rad, as swap_8_ddr), Khatib's field near contact.
 AVOIDANCE = {
-    "gain": 0.2,
-    "influence_distance": 0.6,
+    "gain": 0.05,
+    "influence_distance": 0.3,
     "safety_margin": 0.05,
-    "steering_force": 20.0,
-    "steering_rotation": 1.4,
+    "report_distance": 1.0,
+    "reciprocal": {"tank": 100.0, "tie_break": 0.5},
 }
-#: The proposed law, heading loop damped enough for a 100 Hz zero-order hold.
-LAW = {"type": "pcd_ida_pbc", "Q_s": 4.0, "Q_r": 0.2, "reduced_damping": [8.0, 3.0]}
+#: The proposed law with a capped goal force and a stiff translation (as the crowd scenarios).
+LAW = {
+    "type": "pcd_ida_pbc",
+    "Q_s": 48.0,
+    "Q_r": 0.05,
+    "goal_force_limit": 43.2,
+    "reduced_damping": [48.0, 3.0],
+    "stall_escape": {"velocity_threshold": 0.01, "weight": 10.0},
+}
 
 
 def _points(rng, n, side, spacing):
@@ -73,7 +85,7 @@ def _scenario(rng, index):
     }
 
 
-def test_randomized_crossings_never_collide():
+def test_randomized_crossings_never_collide_nor_deadlock():
     rng = np.random.default_rng(SEED)
     statuses: Counter = Counter()
     closest = np.inf
@@ -88,11 +100,15 @@ def test_randomized_crossings_never_collide():
         robots += len(scenario.agents)
         for name, entry in summary["agents"].items():
             statuses[entry["status"]] += 1
-            assert entry["status"] not in ("collided", "diverged"), (index, name, entry["status"])
+            assert entry["status"] not in ("collided", "diverged", "deadlock"), (
+                index,
+                name,
+                entry["status"],
+            )
         assert not summary["avoidance"]["collided"], index
         if summary["avoidance"]["min_distance"] is not None:
             closest = min(closest, summary["avoidance"]["min_distance"]["distance"])
-    assert closest > 0.0
+    assert closest > AVOIDANCE["safety_margin"]
     REPORT.append(
         f"randomized crossings: {COUNT} scenarios, {robots} robots, closest approach "
         f"{closest:.3f} m, statuses {dict(sorted(statuses.items()))} "

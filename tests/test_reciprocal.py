@@ -118,6 +118,7 @@ def _shaping(goal, tie_break=0.3, damping=8.0, weight=4.0, limit=7.2):
         np.full(count, damping),
         np.full(count, limit),
         np.full(count, 0.3),
+        np.zeros((count, 2)),
         np.arange(count),
         2.0,
         3.0,
@@ -132,16 +133,19 @@ def _q(position):
 
 
 def test_exactly_head_on_pair_passes_on_the_right():
-    """Exactly symmetric head-on: with β > 0 both turn right; with β = 0 neither turns."""
-    position = np.array([[-1.5, 0.0], [1.5, 0.0]])
-    velocity = np.array([[0.8, 0.0], [-0.8, 0.0]])
+    """Exactly symmetric head-on: both turn right, the symmetry kept; β turns them further."""
+    position = np.array([[-1.4, 0.0], [1.4, 0.0]])  # within the 3 m range
+    velocity = np.array([[0.8, 0.0, 0.0], [-0.8, 0.0, 0.0]])  # q̇ = (ẋ, ẏ, θ̇)
     goal = np.array([[5.0, 0.0], [-5.0, 0.0]])
     _, v = _shaping(goal).compute_shaping(_q(position), velocity)
     # Right of travel: -y for the one going +x, +y for the one going -x.
     assert v[0, 1] < -0.05 and v[1, 1] > 0.05
     np.testing.assert_allclose(v[0], -v[1], atol=1e-12)  # the symmetry is kept, not broken
+    # Without the tie-break ORCA's own convention (the right leg where the
+    # relative velocity points at the other's centre) already picks the right.
     _, v0 = _shaping(goal, tie_break=0.0).compute_shaping(_q(position), velocity)
-    np.testing.assert_allclose(v0[:, 1], 0.0, atol=1e-12)
+    assert v0[0, 1] < 0.0 and v0[1, 1] > 0.0
+    assert -v[0, 1] > -v0[0, 1] + 0.05
 
 
 def test_capped_goal_potential_against_finite_differences():
@@ -182,7 +186,7 @@ def test_without_an_excluding_neighbour_the_law_is_the_goal_law():
     for _ in range(20):
         s = rng.uniform(-4.0, 4.0, 2)
         q = _q(np.vstack([s, goal[1]]))
-        w, v_safe = shaping.compute_shaping(q, np.zeros((2, 2)))
+        w, v_safe = shaping.compute_shaping(q, np.zeros((2, 3)))
         np.testing.assert_array_equal(w[0], 0.0)
         g = shaping.goal.compute_gradient(q)[0, :2]
         np.testing.assert_allclose(v_safe[0], -g / 8.0, rtol=1e-14)
@@ -200,8 +204,8 @@ avoidance:
   gain: 0.05
   influence_distance: 0.3
   safety_margin: 0.05
-  report_distance: 1.0
-  reciprocal: {{tank: 20.0, tie_break: 0.8}}
+  report_distance: 3.0
+  reciprocal: {{tank: 100.0, tie_break: 0.5}}
 agents:
 {agents}
 """
@@ -216,29 +220,30 @@ def _cross_text(duration: float = 6.0, rate: float = 100.0, extra: str = "") -> 
             f"  - name: r{k}\n"
             f"    model: {{type: urdf_wheeled, urdf: {DDR}}}\n"
             f"    initial: {{q: [{x}, {y}, {heading!r}]}}\n"
-            f"    controller: {{type: pcd_ida_pbc, goal: {{s: [{-x}, {-y}]}}, Q_s: 8.0, Q_r: 1.0,"
-            f" reduced_damping: [8.0, 3.0], goal_force_limit: 7.2}}"
+            f"    controller: {{type: pcd_ida_pbc, goal: {{s: [{-x}, {-y}]}}, Q_s: 48.0, Q_r: 0.05,"
+            f" reduced_damping: [48.0, 3.0], goal_force_limit: 43.2,"
+            f" stall_escape: {{velocity_threshold: 0.01, weight: 10.0}}}}"
         )
     text = _CROSS.format(duration=duration, rate=rate, agents="\n".join(lines))
     return text.replace("  reciprocal: {", f"  reciprocal: {{{extra}") if extra else text
 
 
 def test_exactly_symmetric_crossing_passes_without_approach_below_the_margin():
-    """Four robots from exactly symmetric corners: through the centre, nobody within 5 cm."""
+    """cross_4_ddr's exactly symmetric corners: all four converge by 12 s, nobody within 5 cm."""
     from nhpbc.io import scenario_from_text
     from nhpbc.simulation import simulate
+    from nhpbc.simulation.analysis import Tolerances, summarize
 
-    scenario = scenario_from_text(_cross_text())
+    scenario = scenario_from_text(_cross_text(duration=12.0))
     result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
-    assert result.failure is None
+    summary = summarize(scenario.agents, result, 12.0, Tolerances(position=0.02))
+    assert {entry["status"] for entry in summary["agents"].values()} == {"converged"}
     closest = result.avoidance.closest
     assert closest is not None and closest[0] > 0.05
     for name in ("r0", "r1", "r2", "r3"):
-        q = result.agents[name].q
-        # Past the centre by 6 s: every robot's projection on its own diagonal changed sign.
-        assert q[0, 0] * q[-1, 0] < 0.0 and q[0, 1] * q[-1, 1] < 0.0, name
         tank = result.avoidance.tank[name]
-        assert np.all((tank >= 0.0) & (tank <= 20.0 + 1e-12))
+        assert np.all((tank >= 0.0) & (tank <= 100.0 + 1e-12))
+        assert np.min(tank) < 100.0  # the shaping did work
 
 
 def test_shaping_is_held_and_the_tank_pays_its_work():
@@ -250,8 +255,9 @@ def test_shaping_is_held_and_the_tank_pays_its_work():
     from nhpbc.collision.avoidance import AgentRows
 
     q = np.array([a.initial.q for a in scenario.spec.agents], dtype=float)
+    q[:, :2] *= 0.5  # corners 2.8 m apart, closing at 1.6 m/s: within τ = 2 s
     qdot = np.zeros_like(q)
-    qdot[:, :2] = 0.5 * -q[:, :2] / np.linalg.norm(q[:, :2], axis=1)[:, None]
+    qdot[:, :2] = 0.8 * -q[:, :2] / np.linalg.norm(q[:, :2], axis=1)[:, None]
     avoidance.reset()
     avoidance.update(AgentRows(q, [3] * 4), AgentRows(qdot, [3] * 4), advance=True)
     force = avoidance.shaping_force.copy()
@@ -264,7 +270,7 @@ def test_shaping_is_held_and_the_tank_pays_its_work():
     np.testing.assert_array_equal(avoidance.tank, tank)
     avoidance.update(AgentRows(q + step, [3] * 4), AgentRows(qdot, [3] * 4), advance=True)
     work = np.sum(force * step[:, :2], axis=1)
-    np.testing.assert_allclose(avoidance.tank, np.clip(tank - work, 0.0, 20.0), atol=1e-12)
+    np.testing.assert_allclose(avoidance.tank, np.clip(tank - work, 0.0, 100.0), atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -308,3 +314,26 @@ def test_bad_reciprocal_input_exits_2_naming_the_field(change, field, tmp_path, 
         err = capsys.readouterr().err
         assert field in err and "Traceback" not in err, err
     assert not out.exists()
+
+
+def test_exactly_symmetric_swap_of_eight_converges_within_the_margin():
+    """swap_8_ddr from exactly antipodal, centre-facing starts: 8/8 by 11 s, nobody within 5 cm."""
+    import math
+
+    import yaml
+
+    from nhpbc.io import scenario_from_dict
+    from nhpbc.simulation import simulate
+    from nhpbc.simulation.analysis import Tolerances, summarize
+
+    data = yaml.safe_load((ROOT / "scenarios" / "swap_8_ddr.yaml").read_text())
+    data["duration"] = 11.0
+    for k, agent in enumerate(data["agents"]):
+        angle = k * math.pi / 4
+        agent["initial"] = {"q": [2.5 * math.cos(angle), 2.5 * math.sin(angle), angle + math.pi]}
+        agent["model"]["urdf"] = DDR
+    scenario = scenario_from_dict(data)
+    result = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    summary = summarize(scenario.agents, result, 11.0, Tolerances(position=0.02))
+    assert {entry["status"] for entry in summary["agents"].values()} == {"converged"}
+    assert result.avoidance.closest[0] > 0.05
