@@ -407,8 +407,8 @@ def test_circulation_force_is_the_turned_saturated_field_and_the_tank_pays_its_w
     assert np.all(avoidance.circulation_force == 0.0)
 
 
-def test_cross_4_ddr_arrives_with_circulation_and_stays_safe():
-    """The shipped exactly symmetric crossing (circulation, steering limit): all four
+def test_cross_4_ddr_arrives_with_the_reciprocal_reference_and_stays_safe():
+    """The shipped exactly symmetric crossing (reciprocal reference): all four
     arrive within 20 s (issue 13's target), nobody within the safety margin, tanks in
     [0, T₀]."""
     import yaml
@@ -426,6 +426,6 @@ def test_cross_4_ddr_arrives_with_circulation_and_stays_safe():
     summary = summarize(scenario.agents, result, 20.0, scenario.tolerances)
     assert {e["status"] for e in summary["agents"].values()} == {"converged"}
     assert result.avoidance.closest[0] > data["avoidance"]["safety_margin"]
-    capacity = data["avoidance"]["circulation"]["tank"]
+    capacity = data["avoidance"]["reciprocal"]["tank"]
     for tank in result.avoidance.tank.values():
         assert np.all((tank >= 0.0) & (tank <= capacity))

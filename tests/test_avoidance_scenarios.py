@@ -143,7 +143,21 @@ def test_exactly_symmetric_swap_stays_bounded_and_safe_with_the_steering_limit()
         agent["initial"]["q"] = [float(start[0]), float(start[1]), float(heading)]
         agent["controller"] = dict(agent["controller"], goal={"s": (-start).tolist()})
         agent["model"]["urdf"] = str((SCENARIOS / agent["model"]["urdf"]).resolve())
-    data["avoidance"]["steering_limit"] = "auto"
+    # The potential-field design swap_8_ddr shipped before the reciprocal
+    # reference (docs/theory.md §10.5-10.6), with the steering limit.
+    data["avoidance"] = {
+        "gain": 0.3,
+        "influence_distance": 0.8,
+        "safety_margin": 0.05,
+        "steering_force": 20.0,
+        "steering_rotation": 1.4,
+        "steering_limit": "auto",
+    }
+    for agent in data["agents"]:
+        law = {k: v for k, v in agent["controller"].items() if k != "goal_force_limit"}
+        law.update(Q_s=4.0, Q_r=0.2, reduced_damping=[8.0, 3.0])
+        law["stall_escape"] = {"velocity_threshold": 0.01}
+        agent["controller"] = law
     data["duration"] = 16.0
     from nhpbc.io import scenario_from_dict
     from nhpbc.simulation import simulate

@@ -54,8 +54,12 @@ ONE_BY_ONE = {"arms_crossing"}
 #: Scenarios that use keys the reference predates, so it cannot load them;
 #: their outcomes are tested where the feature is (the reason is given).
 NEWER_THAN_REFERENCE = {
-    "cross_4_ddr": "avoidance.steering_limit and avoidance.circulation (issue 13) are newer "
+    "cross_4_ddr": "avoidance.reciprocal and goal_force_limit (issue 13) are newer "
     "than the reference; tests/test_avoidance.py runs this scenario",
+    "swap_8_ddr": "avoidance.reciprocal and goal_force_limit (issue 13) are newer "
+    "than the reference; tests/test_avoidance_scenarios.py runs this scenario",
+    "swarm_100_ddr": "avoidance.reciprocal and goal_force_limit (issue 13) are newer "
+    "than the reference; benchmarks/crowd_peers.py runs this scenario",
 }
 #: Per-agent quantities compared by name on ``result.agents[name]``.
 QUANTITIES = ("q", "nu", "p_t", "tau", "H_d", "V_d")

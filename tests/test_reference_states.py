@@ -99,7 +99,7 @@ CASES = [
         "r0",
         WHEELED,
         (1,),
-        ("avoidance",),
+        ("avoidance", "controller.goal_force_limit"),
         0,
         changed_guards=REAIM_GUARDS,
     ),

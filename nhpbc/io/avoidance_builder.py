@@ -264,11 +264,11 @@ def build_avoidance(
         for i, agent in enumerate(agents)
     ]
     reciprocal = None
-    if spec.reciprocal is not None:
+    if spec.reciprocal is not None and spec.enabled:  # disabled: nobody reacts
         reciprocal = _reciprocal(spec, agents, geometries, circulating, control_rate)
         circulating = [False] * len(agents)
     tank = spec.circulation.tank if spec.circulation is not None else None
-    if spec.reciprocal is not None:
+    if reciprocal is not None:
         tank = spec.reciprocal.tank
     avoidance = Avoidance(
         names,

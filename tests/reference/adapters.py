@@ -204,12 +204,17 @@ def agent_pair(scenario: str, agent: str, drop: tuple[str, ...] = ()) -> tuple[A
 
     Both are built from the same shipped scenario; ``drop`` removes top-level
     keys from its dict first (e.g. ``avoidance``, whose repulsion is sensed by
-    the simulator, not by a lone law). nhpbc gets the reference's defaults stated
+    the simulator, not by a lone law; ``controller.<key>``: that key of every
+    agent's law). nhpbc gets the reference's defaults stated
     where its own changed (:func:`with_reference_defaults`).
     """
     data = scenario_data(scenario)
     for key in drop:
-        data.pop(key, None)
+        if key.startswith("controller."):  # a key of every agent's law (newer than the reference)
+            for entry in data.get("agents", []):
+                entry.get("controller", {}).pop(key.split(".", 1)[1], None)
+        else:
+            data.pop(key, None)
     ref_scenario, new_scenario = (
         REFERENCE.load(reference_data(data)),
         NEW.load(with_reference_defaults(data)),
