@@ -7,14 +7,28 @@ goals, horizon, tolerance and safety margin are run two ways:
   :func:`nhpbc.simulation.simulate`;
 - **ORCA → unicycle**: reciprocal velocity obstacles (van den Berg et al.
   2011, from the PyPI package ``pyrvo``, the ``bench`` extra) pick a planar
-  velocity for every robot (a disc around the robot's footprint, inflated by
-  half the safety margin), and each robot tracks it as a unicycle, exactly
+  velocity for every robot (the disc about the tracked point that holds the
+  robot's footprint, inflated by half the safety margin), and each robot
+  tracks it as a unicycle, exactly
   at a point 0.05 m ahead of its axle (the near-identity transform: forward
   speed and turn rate from the point's velocity), clipped at the diff
   drive's limits (1 m/s and 5 rad/s from the URDF's 20 rad/s wheel
   speed). The unicycle is kinematic; its poses are checked with nhpbc's
   own distance layer on the same URDF geometry, so both columns measure
   closest approach and collisions alike.
+
+Two bugs of the first version of this baseline, fixed (issue 13): the
+preferred velocity steered the tracked point, 5 cm ahead of the axle, to the
+goal, while arrival is measured at the axle, so every robot ended 5 cm short
+of a 2 cm tolerance (0 of 8 and 0 of 4 arrived); and the disc was the
+geometry's 3-D bounding radius about the axle plus the look-ahead (0.383 m +
+0.025 m), wider than half the 0.767 m between neighbouring swarm goals, so
+parked robots pushed each other off their goals (19 of 100). The preferred
+velocity is now computed from the axle's error, and the disc is the planar
+footprint's about the tracked point (0.266 m + 0.025 m).
+
+The nhpbc column runs the shipped files, whose avoidance is the reciprocal
+reference of docs/theory.md §10.11 (our own ORCA inside the IDA-PBC law).
 
 Reported per run: robots arrived (within the scenario's position tolerance
 at the end), the time at which the last of them came within tolerance for
@@ -303,13 +317,16 @@ def main(argv: list[str]) -> int:
                 "neighbour_distance_m": NEIGHBOUR_DISTANCE,
                 "neighbours": NEIGHBOURS,
                 "time_horizon_s": HORIZON,
-                "radius": "bounding circle of the diff drive's geometry about the tracked point "
-                "+ half the safety margin",
+                "radius": "planar footprint disc of the diff drive about the tracked point "
+                "(0.266 m) + half the safety margin",
                 "max_speed_m_s": MAX_SPEED,
                 "preferred_speed": "min(max speed, distance to goal / 1 s)",
                 "preferred_velocity_perturbation_m_s": PERTURBATION,
                 "seed": SEED,
             },
+            "baseline_fixes": "preferred velocity from the axle's error (was the tracked "
+            "point's, which left every axle 5 cm short of the goal); disc = planar footprint "
+            "about the tracked point (was 3-D bounding radius about the axle + look-ahead)",
             "unicycle": {
                 "max_speed_m_s": MAX_SPEED,
                 "max_turn_rad_s": MAX_TURN,

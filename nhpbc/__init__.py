@@ -40,9 +40,9 @@ from .models import (
     UrdfWheeledModel,
 )
 from .potentials import (
+    CappedQuadraticPotential,
     FramePositionPotential,
     Potential,
-    CappedQuadraticPotential,
     QuadraticPotential,
     SteeringPotential,
     SumPotential,

@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DDR = str(ROOT / "urdf" / "diff_drive" / "diff_drive.urdf")
 COUNT, SEED, DURATION = 50, 2026, 10.0
 
-#: Avoidance: the reciprocal reference (tie-break 0.5 rad, as swap_8_ddr), Khatib's field near contact.
+#: Avoidance: the reciprocal reference (tie-break 0.5 rad, as swap_8_ddr), Khatib's field
+#: near contact.
 AVOIDANCE = {
     "gain": 0.05,
     "influence_distance": 0.3,

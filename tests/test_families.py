@@ -26,6 +26,7 @@ import pytest
 
 import nhpbc
 from nhpbc.batching import batchable, signature, stack
+from nhpbc.collision.avoidance import Avoidance
 from nhpbc.controllers.controller import Controller
 from nhpbc.io import load_scenario
 from nhpbc.models.model import ConstrainedModel
@@ -60,7 +61,9 @@ def _potentials(obj, seen=None) -> list[Potential]:
     found = [obj] if isinstance(obj, Potential) else []
     items = obj if isinstance(obj, (list, tuple)) else getattr(obj, "__dict__", {}).values()
     for item in items:
-        if isinstance(item, (ConstrainedModel,)):
+        # The avoidance layer is the team's (its reciprocal reference holds the
+        # goal potentials of all shaped robots stacked), not part of one law.
+        if isinstance(item, (ConstrainedModel, Avoidance)):
             continue
         found.extend(_potentials(item, seen))
     return found

@@ -52,13 +52,13 @@ def test_safe_velocity_is_the_optimum_of_the_program():
         v = safe_velocity(lines, preferred, vmax)
         for i in range(count):
             constraints = [
-                {"type": "ineq", "fun": lambda x, i=i: -_violation(lines, i, x)},
+                {"type": "ineq", "fun": lambda x, i=i, L=lines: -_violation(L, i, x)},
                 {"type": "ineq", "fun": lambda x: 1.0 - x @ x},
             ]
             best = None
             for start in (np.zeros(2), v[i], 0.5 * preferred[i]):
                 r = minimize(
-                    lambda x, i=i: np.sum((x - preferred[i]) ** 2),
+                    lambda x, p=preferred[i]: np.sum((x - p) ** 2),
                     start,
                     constraints=constraints,
                     method="SLSQP",
@@ -161,7 +161,9 @@ def test_capped_goal_potential_against_finite_differences():
         q = rng.uniform(-6.0, 6.0, 3)
         h = 1e-6
         eye = np.eye(3)
-        fd = np.array([(V.compute_value(q + h * e) - V.compute_value(q - h * e)) / (2 * h) for e in eye])
+        fd = np.array(
+            [(V.compute_value(q + h * e) - V.compute_value(q - h * e)) / (2 * h) for e in eye]
+        )
         fh = np.array(
             [(V.compute_gradient(q + h * e) - V.compute_gradient(q - h * e)) / (2 * h) for e in eye]
         )
@@ -175,7 +177,9 @@ def test_capped_goal_potential_against_finite_differences():
         )
     # Near the goal it is the quadratic: Hessian Q at e = 0.
     V = CappedQuadraticPotential(np.diag([3.0, 1.0]), [1.0, 2.0], range(2), 3, 2.0)
-    np.testing.assert_allclose(V.compute_hessian(np.array([1.0, 2.0, 0.3]))[:2, :2], np.diag([3.0, 1.0]))
+    np.testing.assert_allclose(
+        V.compute_hessian(np.array([1.0, 2.0, 0.3]))[:2, :2], np.diag([3.0, 1.0])
+    )
 
 
 def test_without_an_excluding_neighbour_the_law_is_the_goal_law():

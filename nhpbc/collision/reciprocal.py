@@ -367,7 +367,7 @@ class ReciprocalShaping:
         velocity: Array,
         allowed: npt.NDArray[np.bool_] | None = None,
     ) -> tuple[Array, Array]:
-        """w [M, 2] and v_safe [M, 2] from every planar agent's q [P, n] and q̇ [P, n].
+        """W [M, 2] and v_safe [M, 2] from every planar agent's q [P, n] and q̇ [P, n].
 
         The discs sit at s + R(θ) c and move at ṡ + θ̇ E R(θ) c (c the
         centre in the base frame, E the 90° rotation). ``allowed`` [P, P]:
@@ -375,7 +375,10 @@ class ReciprocalShaping:
         """
         c, s_ = np.cos(q[:, 2]), np.sin(q[:, 2])
         offset = np.stack(
-            [c * self.centre[:, 0] - s_ * self.centre[:, 1], s_ * self.centre[:, 0] + c * self.centre[:, 1]],
+            [
+                c * self.centre[:, 0] - s_ * self.centre[:, 1],
+                s_ * self.centre[:, 0] + c * self.centre[:, 1],
+            ],
             axis=-1,
         )
         position = q[:, :2] + offset

@@ -12,19 +12,20 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..batching import Unstackable, stack
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
-from ..batching import Unstackable, stack
-from ..collision.reciprocal import ReciprocalShaping, footprint_disc
 from ..collision.geometry import (
     AgentGeometry,
     MappedGeometry,
     PinocchioGeometry,
     PlanarBodyGeometry,
 )
+from ..collision.reciprocal import ReciprocalShaping, footprint_disc
 from ..exceptions import ConfigurationError, NotFound
 from ..models.pinocchio_model import PinocchioModel
 from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
@@ -116,11 +117,12 @@ def _reciprocal(
                 "set goal_force_limit, e.g. B_s × 0.9 m/s (the law's top speed × damping)",
             )
         model = agents[i].model
-        B = controller.reduced_damping(model.reduce(np.zeros(model.n), np.zeros(model.n - model.k)))
+        law: Any = controller  # a pcd_ida_pbc law (it has a goal force limit)
+        B = law.reduced_damping(model.reduce(np.zeros(model.n), np.zeros(model.n - model.k)))
         rows.append(i)
-        goals.append(controller.goal_potential)
+        goals.append(law.goal_potential)
         damping.append(float(B[0, 0]))
-        limits.append(float(controller.goal_force_limit))
+        limits.append(float(law.goal_force_limit))
     if not rows:
         raise ConfigurationError(
             "avoidance.reciprocal",
@@ -268,7 +270,7 @@ def build_avoidance(
         reciprocal = _reciprocal(spec, agents, geometries, circulating, control_rate)
         circulating = [False] * len(agents)
     tank = spec.circulation.tank if spec.circulation is not None else None
-    if reciprocal is not None:
+    if reciprocal is not None and spec.reciprocal is not None:
         tank = spec.reciprocal.tank
     avoidance = Avoidance(
         names,

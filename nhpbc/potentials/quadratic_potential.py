@@ -115,9 +115,10 @@ class CappedQuadraticPotential(QuadraticPotential):
         e = self._error(q)
         rho = self._rho(e)[..., None, None]
         Qe = mv(self.weight, e)
-        block = self.weight / rho - (self.scale / self.limit**2) * (
-            Qe[..., :, None] * Qe[..., None, :]
-        ) / rho**3
+        block = (
+            self.weight / rho
+            - (self.scale / self.limit**2) * (Qe[..., :, None] * Qe[..., None, :]) / rho**3
+        )
         hessian = np.zeros(block.shape[:-2] + (self.n, self.n))
         hessian[..., self.indices[:, None], self.indices[None, :]] = block
         return hessian
