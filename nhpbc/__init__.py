@@ -40,6 +40,7 @@ from .models import (
     UrdfWheeledModel,
 )
 from .potentials import (
+    CappedQuadraticPotential,
     FramePositionPotential,
     Potential,
     QuadraticPotential,
@@ -80,6 +81,7 @@ __all__ = [
     "PcdController",
     "PcdModel",
     "Potential",
+    "CappedQuadraticPotential",
     "QuadraticPotential",
     "ReducedState",
     "SimulationOptions",

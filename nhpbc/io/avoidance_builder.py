@@ -12,9 +12,11 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ..batching import Unstackable, stack
 from ..collision.avoidance import Avoidance
 from ..collision.distance import make_backend
 from ..collision.geometry import (
@@ -23,6 +25,7 @@ from ..collision.geometry import (
     PinocchioGeometry,
     PlanarBodyGeometry,
 )
+from ..collision.reciprocal import ReciprocalShaping, footprint_disc
 from ..exceptions import ConfigurationError, NotFound
 from ..models.pinocchio_model import PinocchioModel
 from ..potentials.repulsive_potential import RepulsionPotential, RepulsivePotential
@@ -84,6 +87,74 @@ def _geometry(
     )
 
 
+def _reciprocal(
+    spec: AvoidanceSpec,
+    agents: Sequence[Agent],
+    geometries: Sequence[AgentGeometry],
+    wheeled: Sequence[bool],
+    control_rate: float | None,
+) -> ReciprocalShaping:
+    """The shaped ORCA reference of the wheeled agents that have a planar goal (§10.11).
+
+    Raises:
+        ConfigurationError: no such agent, or one whose law has no
+            ``goal_force_limit`` (the shaping force is bounded by it).
+    """
+    settings = spec.reciprocal
+    if settings is None or control_rate is None:
+        raise ValueError("reciprocal needs its settings and a control rate")  # caller checks
+    planar = [i for i, g in enumerate(geometries) if isinstance(g, PlanarBodyGeometry)]
+    rows, goals, damping, limits = [], [], [], []
+    for i in planar:
+        controller = agents[i].controller
+        goal = getattr(controller, "goal_s", None)
+        if not wheeled[i] or goal is None or np.size(goal) != 2:
+            continue
+        if getattr(controller, "goal_force_limit", None) is None:
+            raise ConfigurationError(
+                f"agents[{i}].controller.goal_force_limit",
+                "avoidance.reciprocal shapes the goal force, which must be bounded",
+                "set goal_force_limit, e.g. B_s × 0.9 m/s (the law's top speed × damping)",
+            )
+        model = agents[i].model
+        law: Any = controller  # a pcd_ida_pbc law (it has a goal force limit)
+        B = law.reduced_damping(model.reduce(np.zeros(model.n), np.zeros(model.n - model.k)))
+        rows.append(i)
+        goals.append(law.goal_potential)
+        damping.append(float(B[0, 0]))
+        limits.append(float(law.goal_force_limit))
+    if not rows:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "no agent is a reacting wheeled base with a planar goal (pcd_ida_pbc with goal.s)",
+            "remove reciprocal, or give the wheeled agents pcd_ida_pbc controllers",
+        )
+    try:
+        goal = stack(goals)
+    except Unstackable as error:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "the shaped agents' goal potentials differ in structure",
+            "give every wheeled agent the same kind of pcd_ida_pbc goal",
+        ) from error
+    discs = [footprint_disc(geometries[i]) for i in planar]
+    radius = [r + 0.5 * spec.safety_margin + settings.inflation for _, r in discs]
+    return ReciprocalShaping(
+        rows,
+        goal,
+        np.array(damping),
+        np.array(limits),
+        np.array(radius),
+        np.array([c for c, _ in discs]),
+        planar,
+        settings.time_horizon,
+        settings.neighbour_distance,
+        settings.neighbours,
+        settings.tie_break,
+        1.0 / float(control_rate),
+    )
+
+
 def build_avoidance(
     spec: AvoidanceSpec,
     agents: Sequence[Agent],
@@ -129,6 +200,19 @@ def build_avoidance(
                 f"must be a positive number of newtons or 'auto', got {spec.steering_limit}",
                 "e.g. auto, or 15.0",
             )
+    if spec.reciprocal is not None and control_rate is None:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "the shaped reference is computed and its tank charged once per control sample, "
+            "and the run is continuous",
+            "set control_rate, or remove reciprocal",
+        )
+    if spec.reciprocal is not None and spec.circulation is not None:
+        raise ConfigurationError(
+            "avoidance.reciprocal",
+            "reciprocal and circulation both draw on the agents' energy tanks",
+            "use one of them (remove circulation or reciprocal)",
+        )
     if spec.circulation is not None and control_rate is None:
         raise ConfigurationError(
             "avoidance.circulation",
@@ -175,6 +259,19 @@ def build_avoidance(
         else:
             geometries.append(_geometry(agent, f"agents[{i}].model", backend, templates))
         reacting.append(spec.enabled and (override is None or override.react))
+    circulating = [
+        reacting[i]
+        and getattr(agent.controller, "wheeled_avoidance", False)
+        and isinstance(geometries[i], PlanarBodyGeometry)
+        for i, agent in enumerate(agents)
+    ]
+    reciprocal = None
+    if spec.reciprocal is not None and spec.enabled:  # disabled: nobody reacts
+        reciprocal = _reciprocal(spec, agents, geometries, circulating, control_rate)
+        circulating = [False] * len(agents)
+    tank = spec.circulation.tank if spec.circulation is not None else None
+    if reciprocal is not None and spec.reciprocal is not None:
+        tank = spec.reciprocal.tank
     avoidance = Avoidance(
         names,
         geometries,
@@ -184,13 +281,9 @@ def build_avoidance(
         exclude=[(a, b) for a, b in spec.exclude],
         report_distance=spec.report_distance,
         circulation=0.0 if spec.circulation is None else spec.circulation.gain,
-        tank_energy=0.0 if spec.circulation is None else spec.circulation.tank,
-        circulating=[
-            reacting[i]
-            and getattr(agent.controller, "wheeled_avoidance", False)
-            and isinstance(geometries[i], PlanarBodyGeometry)
-            for i, agent in enumerate(agents)
-        ],
+        tank_energy=0.0 if tank is None else tank,
+        circulating=circulating,
+        reciprocal=reciprocal,
     )
     repulsions: list[RepulsionPotential | None] = []
     for i, agent in enumerate(agents):
