@@ -132,8 +132,9 @@ def assert_same_run(launched: Path, single: Path, tolerance: float = 1e-9) -> fl
         assert np.array_equal(np.isnan(x), np.isnan(y)), key
         finite = ~np.isnan(y)
         if finite.any():
-            gap = np.abs(x[finite] - y[finite])
-            assert np.all(gap <= tolerance * (1.0 + np.abs(y[finite]))), (key, gap.max())
+            xs, ys = x[finite], y[finite]
+            gap = np.where(xs == ys, 0.0, np.abs(xs - ys))  # equal infinities are equal
+            assert np.all(gap <= tolerance * (1.0 + np.abs(ys))), (key, gap.max())
             worst = max(worst, float(gap.max()))
     return worst
 
@@ -565,3 +566,19 @@ def test_rt_priority_that_the_system_refuses_names_the_fix(monkeypatch):
         use_rt_priority(10)
     assert caught.value.field == "--rt-priority"
     assert "CAP_SYS_NICE" in str(caught.value)
+
+
+def test_lockstep_equals_the_run_with_the_reciprocal_crowd_reference(tmp_path):
+    """cross_4_ddr (avoidance.reciprocal) for 1.2 s, past the first ORCA interaction at 0.85 s."""
+    text = (ROOT / "scenarios" / "cross_4_ddr.yaml").read_text(encoding="utf-8")
+    text = re.sub(r"^duration: .*$", "duration: 1.2", text, count=1, flags=re.MULTILINE)
+    path = tmp_path / "cross_4_ddr.yaml"
+    path.write_text(text.replace("../urdf/", f"{ROOT}/urdf/"), encoding="utf-8")
+    single, out = tmp_path / "run", tmp_path / "launch"
+    flags = ["--quiet", "--no-figures", "--no-scene"]
+    main(["run", str(path), "-o", str(single), *flags])
+    main(["launch", str(path), "-o", str(out), "--workers", "2", *flags])
+    assert assert_same_run(out, single) < 1e-9
+    tank = np.load(single / "trajectory.npz")["avoidance/tank/r0"]
+    assert np.min(tank) < np.max(tank)  # the shaping acted within the run
+    assert not processes_mentioning(str(path))

@@ -341,3 +341,28 @@ def test_exactly_symmetric_swap_of_eight_converges_within_the_margin():
     summary = summarize(scenario.agents, result, 11.0, Tolerances(position=0.02))
     assert {entry["status"] for entry in summary["agents"].values()} == {"converged"}
     assert result.avoidance.closest[0] > 0.05
+
+
+def test_each_robot_alone_reads_the_shaping_force_as_the_batch_does():
+    """batch: never equals the batched run, also where ORCA acts beyond every field's reach.
+
+    The shaping force of a robot whose neighbours are within ORCA's distance
+    but beyond the repulsive fields' is held for its law too; a robot
+    stepped on its own (a process of ``nhpbc launch``, a law that is not
+    batched) once lost it: 2 N m of torque from 0.85 s of the crossing.
+    """
+    from nhpbc.io import scenario_from_text
+    from nhpbc.simulation import simulate
+
+    runs = {}
+    for batch in ("auto", "never"):
+        text = _cross_text(duration=1.5).replace(
+            "integrator: {substeps: 2}", f"integrator: {{substeps: 2, batch: {batch}}}"
+        )
+        scenario = scenario_from_text(text)
+        runs[batch] = simulate(scenario.agents, scenario.options, avoidance=scenario.avoidance)
+    assert np.min(runs["auto"].avoidance.tank["r0"]) < 100.0  # the shaping acted
+    for name, log in runs["auto"].agents.items():
+        alone = runs["never"].agents[name]
+        np.testing.assert_allclose(alone.tau, log.tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(alone.q, log.q, rtol=0, atol=1e-12)

@@ -113,7 +113,7 @@ class RepulsionArrays:
         steering_value: U_s,i of the saturated field [N].
         steering_gradient: ∂U_s,i/∂q_i [N, n_max].
         steering_hessian: its Gauss–Newton Hessian [N, n_max, n_max].
-        touched: agents with at least one contact [N].
+        touched: agents with at least one contact, or a held shaping force [N].
     """
 
     value: Array
@@ -774,6 +774,9 @@ class Avoidance:
         w = -self.shaping_force[shaping.rows]
         arrays.gradient[shaping.rows, :2] += w
         arrays.steering_gradient[shaping.rows, :2] += w
+        # A robot shaped by a neighbour beyond every field's reach has no
+        # contact, but its law must read the force as a batched one does.
+        arrays.touched[shaping.rows[np.any(w != 0.0, axis=1)]] = True
 
     def _shape(
         self,
