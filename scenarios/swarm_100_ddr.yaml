@@ -3,14 +3,17 @@
 # point on the opposite side, so the four streams meet in the middle.
 #
 # Avoidance (docs/theory.md §10.11): as swap_8_ddr.yaml, each robot's goal
-# force is turned toward an ORCA velocity among the robots within 3 m (its 10
+# force is turned toward an ORCA velocity among the robots within 2 m (its 10
 # nearest), a shaped reference inside the IDA-PBC law paid from a 100 J tank
 # per robot; Khatib's field on the real geometry (FCL distances, k-d tree
 # broad phase, η 0.2, ρ₀ 0.3 m) stays on near contact. Same law as the swap
 # (capped goal force 43.2 N, B_s 48 N s/m, so the robots follow the safe
 # velocities closely). tie_break 0.2 rad: in four dense streams a larger
 # turn (0.5, the swap's) bends them into a slow vortex (86 of 100 in 50 s,
-# measured), a smaller one leaves the crossing to ORCA.
+# measured), a smaller one leaves the crossing to ORCA. neighbour_distance
+# 2 m: all 100 in by 44.9 s, closest 0.068 m; the default 3 m took 48.0 s
+# (closest 0.0585 m). The outcome is sensitive to it (1.8 m: last at 49.1 s,
+# closest 0.030 m; 2.2 m: 92 of 100 in 55 s, 0.032 m): docs/known_limits.md.
 #
 # This is the scale case of benchmarks/bench_avoidance.py. Measured (this
 # file): see scenarios/README.md and benchmarks/results/crowd_peers.json.
@@ -26,7 +29,7 @@ avoidance:
   influence_distance: 0.3
   safety_margin: 0.05
   report_distance: 0.5
-  reciprocal: {tank: 100.0, tie_break: 0.2}
+  reciprocal: {tank: 100.0, tie_break: 0.2, neighbour_distance: 2.0}
 agents:
   - name: r000
     model: &ddr {type: urdf_wheeled, urdf: ../urdf/diff_drive/diff_drive.urdf}
