@@ -235,6 +235,16 @@ def test_a_dropped_neighbour_leaves_the_steering_stiffness(batch):
             np.testing.assert_allclose(stiffness[row], expected[names[i]], rtol=0, atol=1e-14)
     changed = [n for n in ("c", "a2", "a4") if not np.allclose(expected[n], before[n])]
     assert changed == ["c", "a2", "a4"]  # a1's neighbours: the check can fail
+    _drop_edges(groups, names.index("a3"), names)  # a second death: both edges stay out
+    both = {
+        name: k - (_stiffness_without(data, "nobody")[name] - _stiffness_without(data, "a3")[name])
+        for name, k in expected.items()
+    }
+    for group in groups:
+        stiffness = np.broadcast_to(group.controller.network_stiffness, (len(group.members), 2, 2))
+        for row, i in enumerate(group.members.tolist()):
+            if names[i] not in ("a1", "a3"):
+                np.testing.assert_allclose(stiffness[row], both[names[i]], rtol=0, atol=1e-14)
 
 
 def test_a_silent_link_leaves_the_steering_stiffness_and_comes_back():

@@ -443,6 +443,7 @@ class PerAgentGroup(AgentGroup):
         self._arrays: NetworkArrays | None = None
         self._u: Array | None = None
         self._stiffness_seen = 0
+        self._dropped: NetworkArrays | None = None
 
     def attach_network(self, network: SimulatedNetwork) -> None:
         """Read the neighbours' messages from ``network`` (through the team law's array API)."""
@@ -469,10 +470,13 @@ class PerAgentGroup(AgentGroup):
         """
         if not self.cooperative:
             return
-        coupling = self.controller.coupling
-        arrays = NetworkArrays([coupling], self._index, coupling.stiffness().shape[0])
-        if arrays.drop_source(dead):
-            _follow_stiffness(self.controller, arrays, 0, 0)
+        if self._dropped is None:  # the edges as arrays, kept: drops accumulate
+            coupling = self.controller.coupling
+            self._dropped = NetworkArrays([coupling], self._index, coupling.stiffness().shape[0])
+        if self._dropped.drop_source(dead):
+            self._stiffness_seen = _follow_stiffness(
+                self.controller, self._dropped, self._stiffness_seen, 0
+            )
 
     def evaluate(self, x: Array) -> ReducedState:
         """The agent's reduced state."""
