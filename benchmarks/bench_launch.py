@@ -62,18 +62,13 @@ def _command(*args: str) -> float:
     return wall
 
 
-def _formation(folder: Path) -> Path:
-    text = (ROOT / "scenarios" / "ddr_formation.yaml").read_text(encoding="utf-8")
-    text = re.sub(r"^duration: .*$", "duration: 4.0\ncontrol_rate: 1000", text, flags=re.M)
-    path = folder / "ddr_formation_1kHz.yaml"
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def _valk(folder: Path) -> Path:
-    text = (ROOT / "scenarios" / "valk2018_pendulums.yaml").read_text(encoding="utf-8")
-    text = re.sub(r"^duration: .*$", "duration: 40.0\ncontrol_rate: 100", text, flags=re.M)
-    path = folder / "valk2018_100Hz.yaml"
+def _sampled(folder: Path, name: str, duration: float, rate: int) -> Path:
+    """A shipped scenario, sampled at ``rate`` Hz for ``duration`` s, in ``folder``."""
+    text = (ROOT / "scenarios" / f"{name}.yaml").read_text(encoding="utf-8")
+    text = re.sub(
+        r"^duration: .*$", f"duration: {duration}\ncontrol_rate: {rate}", text, flags=re.M
+    )
+    path = folder / f"{name}_{rate}Hz.yaml"
     path.write_text(text, encoding="utf-8")
     return path
 
@@ -250,13 +245,13 @@ def main() -> None:
             "lockstep": lockstep(
                 folder,
                 repeats,
-                _formation(folder),
+                _sampled(folder, "ddr_formation", 4.0, 1000),
                 "ddr_formation, 1000 Hz, 4 s (4000 samples, one-hop law: two exchanges each)",
             ),
             "lockstep_3_processes": lockstep(
                 folder,
                 repeats,
-                _valk(folder),
+                _sampled(folder, "valk2018_pendulums", 40.0, 100),
                 "valk2018_pendulums, 100 Hz, 40 s (4000 samples, one exchange each)",
             ),
             "realtime_100_workers_2": realtime(folder, 100, 2, max(repeats, 3)),

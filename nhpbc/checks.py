@@ -51,7 +51,8 @@ def as_matrix(value: npt.ArrayLike, size: int, field: str) -> Array:
 
 def check_positive_definite(matrix: Array, field: str, semidefinite: bool = False) -> Array:
     """Raise unless ``matrix`` is symmetric positive (semi)definite."""
-    symmetric, min_eig = _definiteness(matrix.tobytes(), matrix.shape)
+    values = np.ascontiguousarray(matrix, dtype=float)  # the key's bytes are float64
+    symmetric, min_eig = _definiteness(values.tobytes(), values.shape)
     if not symmetric:
         raise NotPositiveDefinite(field, float("nan"), symmetric=False)
     if min_eig < 0.0 or (not semidefinite and min_eig <= 0.0):
